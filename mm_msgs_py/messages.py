@@ -1,0 +1,195 @@
+"""Typed views of the graph's JointState messages, and their conversion to and from ROS.
+
+``motors/feedback`` (what the real arm's drivers give; the only thing controllers read):
+
+    name     = [micro_motor, macro_motor]
+    position = raw encoder counts (whole numbers, as float64)
+    velocity = back-EMF velocity measured by the amplifier [rad/s, motor side]
+    effort   = measured motor current [A]
+
+``plant/ground_truth`` (for analysis and tests only, never read by a controller):
+
+    name             position           velocity            effort
+    link             phi [rad]          phi' [rad/s]        micro torque at the link [N m]
+    nut              a [m]              a' [m/s]            spring force along the screw [N]
+    micro_motor      beta [rad]         beta' [rad/s]       true current I_m [A]
+    macro_motor      theta [rad]        theta' [rad/s]      true current I_M [A]
+    payload          mass m [kg]        0                   0
+    micro_amplifier  applied V_m [V]    commanded V_m [V]   current limit in force [A]
+    macro_amplifier  applied V_M [V]    commanded V_M [V]   current limit in force [A]
+
+The stamp is the sample time on the plant's clock (sim time in lockstep).
+The ROS message packages are imported lazily, so the dataclasses work without ROS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
+
+FEEDBACK_NAMES = (MICRO_MOTOR, MACRO_MOTOR)
+GROUND_TRUTH_NAMES = (
+    LINK_JOINT,
+    NUT_JOINT,
+    MICRO_MOTOR,
+    MACRO_MOTOR,
+    "payload",
+    "micro_amplifier",
+    "macro_amplifier",
+)
+
+
+class MessageFormatError(ValueError):
+    """A message does not have the layout the contract gives."""
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp: Any) -> Any:
+    """Write integer nanoseconds into a builtin_interfaces/Time (in place) and return it."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return stamp
+
+
+def _joint_state() -> Any:
+    from sensor_msgs.msg import JointState
+
+    return JointState()
+
+
+def _check_names(msg: Any, expected: tuple[str, ...]) -> None:
+    names = tuple(msg.name)
+    if names != expected:
+        raise MessageFormatError(f"JointState names {names} != expected {expected}")
+    for field_name in ("position", "velocity", "effort"):
+        if len(getattr(msg, field_name)) != len(expected):
+            raise MessageFormatError(
+                f"JointState.{field_name} has {len(getattr(msg, field_name))} entries, "
+                f"expected {len(expected)}"
+            )
+
+
+@dataclass(frozen=True)
+class MotorFeedback:
+    """One sample of ``motors/feedback``: raw counts, back-EMF velocity, measured current."""
+
+    stamp_ns: int
+    micro_counts: int
+    macro_counts: int
+    micro_velocity: float  # rad/s, back-EMF
+    macro_velocity: float  # rad/s, back-EMF
+    micro_current: float  # A, measured
+    macro_current: float  # A, measured
+
+    def to_msg(self, msg: Any | None = None) -> Any:
+        msg = msg if msg is not None else _joint_state()
+        ns_to_stamp(self.stamp_ns, msg.header.stamp)
+        msg.name = list(FEEDBACK_NAMES)
+        msg.position = [float(self.micro_counts), float(self.macro_counts)]
+        msg.velocity = [float(self.micro_velocity), float(self.macro_velocity)]
+        msg.effort = [float(self.micro_current), float(self.macro_current)]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Any) -> MotorFeedback:
+        _check_names(msg, FEEDBACK_NAMES)
+        return cls(
+            stamp_ns=stamp_to_ns(msg.header.stamp),
+            micro_counts=int(round(msg.position[0])),
+            macro_counts=int(round(msg.position[1])),
+            micro_velocity=float(msg.velocity[0]),
+            macro_velocity=float(msg.velocity[1]),
+            micro_current=float(msg.effort[0]),
+            macro_current=float(msg.effort[1]),
+        )
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """One sample of ``plant/ground_truth`` (see the module docstring for the layout)."""
+
+    stamp_ns: int
+    link_angle: float  # phi, rad
+    link_rate: float  # rad/s
+    nut_position: float  # a, m
+    nut_rate: float  # m/s
+    micro_angle: float  # beta, rad
+    micro_rate: float  # rad/s
+    macro_angle: float  # theta, rad
+    macro_rate: float  # rad/s
+    micro_current: float  # A
+    macro_current: float  # A
+    micro_link_torque: float  # N m at the link
+    spring_force_on_nut: float  # N along the screw
+    payload_mass: float  # kg
+    micro_voltage_applied: float  # V
+    macro_voltage_applied: float  # V
+    micro_voltage_command: float  # V
+    macro_voltage_command: float  # V
+    micro_current_limit: float  # A
+    macro_current_limit: float  # A
+
+    def to_msg(self, msg: Any | None = None) -> Any:
+        msg = msg if msg is not None else _joint_state()
+        ns_to_stamp(self.stamp_ns, msg.header.stamp)
+        msg.name = list(GROUND_TRUTH_NAMES)
+        msg.position = [
+            self.link_angle,
+            self.nut_position,
+            self.micro_angle,
+            self.macro_angle,
+            self.payload_mass,
+            self.micro_voltage_applied,
+            self.macro_voltage_applied,
+        ]
+        msg.velocity = [
+            self.link_rate,
+            self.nut_rate,
+            self.micro_rate,
+            self.macro_rate,
+            0.0,
+            self.micro_voltage_command,
+            self.macro_voltage_command,
+        ]
+        msg.effort = [
+            self.micro_link_torque,
+            self.spring_force_on_nut,
+            self.micro_current,
+            self.macro_current,
+            0.0,
+            self.micro_current_limit,
+            self.macro_current_limit,
+        ]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Any) -> GroundTruth:
+        _check_names(msg, GROUND_TRUTH_NAMES)
+        p, v, e = list(msg.position), list(msg.velocity), list(msg.effort)
+        return cls(
+            stamp_ns=stamp_to_ns(msg.header.stamp),
+            link_angle=p[0],
+            link_rate=v[0],
+            nut_position=p[1],
+            nut_rate=v[1],
+            micro_angle=p[2],
+            micro_rate=v[2],
+            macro_angle=p[3],
+            macro_rate=v[3],
+            micro_current=e[2],
+            macro_current=e[3],
+            micro_link_torque=e[0],
+            spring_force_on_nut=e[1],
+            payload_mass=p[4],
+            micro_voltage_applied=p[5],
+            macro_voltage_applied=p[6],
+            micro_voltage_command=v[5],
+            macro_voltage_command=v[6],
+            micro_current_limit=e[5],
+            macro_current_limit=e[6],
+        )

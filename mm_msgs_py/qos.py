@@ -1,0 +1,61 @@
+"""QoS profiles of the graph, defined once (imports rclpy).
+
+| topic                         | reliability | durability      | history      | why                      |
+|-------------------------------|-------------|-----------------|--------------|--------------------------|
+| /clock                        | reliable    | volatile        | keep last 10 | lockstep time must arrive; rclpy's best-effort clock subscriber still matches |
+| motors/feedback               | reliable    | volatile        | keep last 100| lockstep relies on every sample; a default-QoS subscriber interoperates |
+| */voltage_command             | reliable    | volatile        | keep last 100| one answer per sample, none lost |
+| payload/mass_estimate         | reliable    | volatile        | keep last 10 |                          |
+| plant/ground_truth            | reliable    | volatile        | keep last 100| recorded for analysis    |
+| plant/diagnostics             | reliable    | volatile        | keep last 10 |                          |
+| goal                          | reliable    | volatile        | keep last 10 |                          |
+| trajectory                    | reliable    | transient local | keep last 1  | latched: a late tracking node gets the current plan |
+
+Real-time mode uses the same profiles: every topic stays reliable so a plain default-QoS
+(reliable, keep last 10) publisher or subscriber always matches; keep-last bounds the latency.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mm_msgs_py import topics
+
+
+def _reliable(depth: int) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+STREAM_QOS = _reliable(100)
+EVENT_QOS = _reliable(10)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+TOPIC_QOS: dict[str, QoSProfile] = {
+    topics.CLOCK: EVENT_QOS,
+    topics.MOTOR_FEEDBACK: STREAM_QOS,
+    topics.MICRO_VOLTAGE_COMMAND: STREAM_QOS,
+    topics.MACRO_VOLTAGE_COMMAND: STREAM_QOS,
+    topics.MASS_ESTIMATE: EVENT_QOS,
+    topics.GROUND_TRUTH: STREAM_QOS,
+    topics.DIAGNOSTICS: EVENT_QOS,
+    topics.GOAL: EVENT_QOS,
+    topics.TRAJECTORY: LATCHED_QOS,
+}
+
+
+def qos_for(topic: str) -> QoSProfile:
+    """The QoS profile of one of the graph's topics."""
+    try:
+        return TOPIC_QOS[topic]
+    except KeyError:
+        raise KeyError(f"no QoS defined for topic {topic!r}") from None

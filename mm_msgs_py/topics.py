@@ -1,0 +1,64 @@
+"""Topic names (relative, so a namespace such as ``/joint4`` runs joints side by side) and types.
+
+| topic                         | type                           | from -> to              |
+|-------------------------------|--------------------------------|-------------------------|
+| /clock                        | rosgraph_msgs/msg/Clock        | plant -> all (lockstep) |
+| motors/feedback               | sensor_msgs/msg/JointState     | plant -> controllers    |
+| micro_motor/voltage_command   | std_msgs/msg/Float64 [V]       | tracking -> plant       |
+| macro_motor/voltage_command   | std_msgs/msg/Float64 [V]       | balancing -> plant      |
+| goal                          | trajectory_msgs/msg/JointTrajectory | user -> planner    |
+| trajectory                    | trajectory_msgs/msg/JointTrajectory | planner -> tracking |
+| payload/mass_estimate         | std_msgs/msg/Float64 [kg]      | tracking -> balancing   |
+| plant/ground_truth            | sensor_msgs/msg/JointState     | plant -> recorder/tests |
+| plant/diagnostics             | diagnostic_msgs/msg/DiagnosticArray | plant -> anyone    |
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+CLOCK = "/clock"
+MOTOR_FEEDBACK = "motors/feedback"
+MICRO_VOLTAGE_COMMAND = "micro_motor/voltage_command"
+MACRO_VOLTAGE_COMMAND = "macro_motor/voltage_command"
+GOAL = "goal"
+TRAJECTORY = "trajectory"
+MASS_ESTIMATE = "payload/mass_estimate"
+GROUND_TRUTH = "plant/ground_truth"
+DIAGNOSTICS = "plant/diagnostics"
+
+# Joint and motor names used in JointState / JointTrajectory messages.
+MICRO_MOTOR = "micro_motor"
+MACRO_MOTOR = "macro_motor"
+LINK_JOINT = "link"
+NUT_JOINT = "nut"
+
+# Message type of each topic, as the ROS interface name ("package/msg/Name").
+TOPIC_TYPES: dict[str, str] = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    MOTOR_FEEDBACK: "sensor_msgs/msg/JointState",
+    MICRO_VOLTAGE_COMMAND: "std_msgs/msg/Float64",
+    MACRO_VOLTAGE_COMMAND: "std_msgs/msg/Float64",
+    GOAL: "trajectory_msgs/msg/JointTrajectory",
+    TRAJECTORY: "trajectory_msgs/msg/JointTrajectory",
+    MASS_ESTIMATE: "std_msgs/msg/Float64",
+    GROUND_TRUTH: "sensor_msgs/msg/JointState",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def message_class(type_name: str) -> Any:
+    """Import and return the message class for ``"package/msg/Name"`` (needs the ROS msgs)."""
+    package, kind, name = type_name.split("/")
+    if kind != "msg":
+        raise ValueError(f"not a message type: {type_name!r}")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def topic_class(topic: str) -> Any:
+    """The message class of one of the graph's topics."""
+    try:
+        return message_class(TOPIC_TYPES[topic])
+    except KeyError:
+        raise KeyError(f"unknown topic {topic!r}; known: {sorted(TOPIC_TYPES)}") from None

@@ -1,0 +1,213 @@
+"""Fast, accurate stepping of the joint over one control period with voltages held constant.
+
+Split each step's dynamics x' = f(x, u) into an exactly integrated linear part and a small
+residual, around the step's start point (phi_n = beta_n / k_g):
+
+    x' = A(sigma_n, contacts) x + B [V_m, V_M, c_W, c_O] + r(x),   sigma_n = sin(phi_n)
+
+A holds the motor electrics (the stiff part: L/R = 65 us and 316 us), damping, the screw spring,
+the spring's pull on the link linearized in the nut position (k r n theta sigma_n / (k_g J)),
+and the linear spring-damper of any hard stop in contact. c_W, c_O are the frozen gravity and
+spring-offset accelerations. The residual r collects what changes with phi inside the step:
+
+    r_W = -(k a r - m g l)(sin phi - sin phi_n) / (k_g J),   r_O = (n/k_G) k r (cos phi - cos phi_n) / J_M
+
+so r(x_n) = 0 and r stays of order phi' T. The step is the second-order exponential
+time-differencing scheme ETD2RK (Cox & Matthews 2002):
+
+    x_p     = e^{AT} x_n + T phi_1(AT) B u_n
+    x_{n+1} = x_p + T phi_2(AT) [r_W(x_p), r_O(x_p)]
+
+The linear part is exact for any stiffness, so one step per control period is enough. A is
+block-upper-triangular in (micro, macro) with the only coupling sigma_n in one entry, so every
+matrix function of it is affine in sigma_n: each is precomputed once at sigma = 0 and 1 (per
+payload mass, step size and contact mode) and the step costs two small mat-vecs. When a step
+starts or ends a contact, it is redone in ``SUBSTEPS`` substeps so the contact begins within
+T / SUBSTEPS of the true instant.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from mm_sim.dynamics import (
+    BETA,
+    BETA_RATE,
+    MACRO_CURRENT,
+    MICRO_CURRENT,
+    THETA,
+    THETA_RATE,
+    JointModel,
+    state_size,
+)
+from mm_sim.params import PlantParams
+
+SUBSTEPS = 16
+N_INPUTS = 4  # V_m, V_M, c_W (micro acceleration), c_O (macro acceleration)
+
+
+class _StepMatrices:
+    """e^{AT}, T phi_1(AT) B and T phi_2(AT) B for one (mass, T, contact mode), sigma-affine."""
+
+    __slots__ = ("n", "pred", "corr_w", "corr_o", "sens")
+
+    def __init__(self, A0: np.ndarray, A1: np.ndarray, Bm: np.ndarray, h: float) -> None:
+        n = A0.shape[0]
+        blocks = []
+        for A in (A0, A0 + A1):
+            Z = np.zeros((n + 2 * N_INPUTS, n + 2 * N_INPUTS))
+            Z[:n, :n] = A * h
+            Z[:n, n : n + N_INPUTS] = Bm * h
+            Z[n : n + N_INPUTS, n + N_INPUTS :] = np.eye(N_INPUTS)
+            blocks.append(expm(Z)[:n])
+        F0, F1 = blocks[0], blocks[1] - blocks[0]
+        self.n = n
+        # predictor: rows 0..n-1 are sigma^0 terms, rows n..2n-1 the sigma^1 terms
+        self.pred = np.vstack([F0[:, : n + N_INPUTS], F1[:, : n + N_INPUTS]])
+        phi2 = n + N_INPUTS
+        self.corr_w = [(F0[i, phi2 + 2], F1[i, phi2 + 2]) for i in range(n)]
+        self.corr_o = [(F0[i, phi2 + 3], F1[i, phi2 + 3]) for i in range(n)]
+        # d x_{n+1} / d V for the current limiter: (micro column, macro column), sigma-affine
+        self.sens = (
+            [(F0[i, n], F1[i, n]) for i in range(n)],
+            [(F0[i, n + 1], F1[i, n + 1]) for i in range(n)],
+        )
+
+
+class ExponentialIntegrator:
+    """Advances the state of ``dynamics.derivatives`` by one period T with constant voltages."""
+
+    def __init__(self, params: PlantParams, payload_mass: float) -> None:
+        self.params = params
+        self.n = state_size(params)
+        tr, lk = params.transmission, params.link
+        self._kg = tr.micro_gear_ratio
+        self._kG = tr.macro_gear_ratio
+        self._lead = tr.screw_lead
+        self._krn = lk.spring_stiffness * lk.spring_radius * self._lead / self._kG
+        self._cache: dict[tuple[float, int, int], _StepMatrices] = {}
+        self.set_payload_mass(payload_mass)
+
+    # --- model -------------------------------------------------------------------------------
+    def set_payload_mass(self, payload_mass: float) -> None:
+        """Rebuild for a new payload (the state is kept: a pick does not jump the motors)."""
+        lk = self.params.link
+        self.model = JointModel.from_params(self.params, payload_mass)
+        self.payload_mass = payload_mass
+        self._J = self.model.micro_inertia
+        self._mgl = payload_mass * lk.gravity * lk.link_length
+        self._cache.clear()
+
+    def _linear_model(self, link_contact: bool, nut_contact: bool):
+        """(A at sigma = 0, d A / d sigma, B) for the given contact mode."""
+        p, n = self.params, self.n
+        mi, ma = p.micro, p.macro
+        kg, kG, lead, J, JM = self._kg, self._kG, self._lead, self._J, ma.rotor_inertia
+        A0 = np.zeros((n, n))
+        A1 = np.zeros((n, n))
+        Bm = np.zeros((n, N_INPUTS))
+        A0[BETA, BETA_RATE] = 1.0
+        A0[THETA, THETA_RATE] = 1.0
+        A0[BETA_RATE, BETA_RATE] = -mi.viscous_damping / J
+        A0[THETA_RATE, THETA_RATE] = -ma.viscous_damping / JM
+        A0[THETA_RATE, THETA] = -p.link.spring_stiffness * (lead / kG) ** 2 / JM
+        A1[BETA_RATE, THETA] = -self._krn / (kg * J)
+        if p.inductive:
+            A0[BETA_RATE, MICRO_CURRENT] = mi.torque_constant / J
+            A0[THETA_RATE, MACRO_CURRENT] = ma.torque_constant / JM
+            A0[MICRO_CURRENT, MICRO_CURRENT] = -mi.resistance / mi.inductance
+            A0[MICRO_CURRENT, BETA_RATE] = -mi.back_emf_constant / mi.inductance
+            A0[MACRO_CURRENT, MACRO_CURRENT] = -ma.resistance / ma.inductance
+            A0[MACRO_CURRENT, THETA_RATE] = -ma.back_emf_constant / ma.inductance
+            Bm[MICRO_CURRENT, 0] = 1.0 / mi.inductance
+            Bm[MACRO_CURRENT, 1] = 1.0 / ma.inductance
+        else:  # I = (V - k_b w) / R folded into the mechanics
+            A0[BETA_RATE, BETA_RATE] -= mi.torque_constant * mi.back_emf_constant / (
+                mi.resistance * J
+            )
+            A0[THETA_RATE, THETA_RATE] -= ma.torque_constant * ma.back_emf_constant / (
+                ma.resistance * JM
+            )
+            Bm[BETA_RATE, 0] = mi.torque_constant / (mi.resistance * J)
+            Bm[THETA_RATE, 1] = ma.torque_constant / (ma.resistance * JM)
+        st, model = p.stops, self.model
+        if link_contact:
+            A0[BETA_RATE, BETA] -= st.link_stiffness / (kg * kg * J)
+            A0[BETA_RATE, BETA_RATE] -= model.link_contact_damping / (kg * kg * J)
+        if nut_contact:
+            A0[THETA_RATE, THETA] -= st.nut_stiffness * (lead / kG) ** 2 / JM
+            A0[THETA_RATE, THETA_RATE] -= model.nut_contact_damping * (lead / kG) ** 2 / JM
+        Bm[BETA_RATE, 2] = 1.0
+        Bm[THETA_RATE, 3] = 1.0
+        return A0, A1, Bm
+
+    def _matrices(self, h: float, link_mode: int, nut_mode: int) -> _StepMatrices:
+        key = (h, link_mode != 0, nut_mode != 0)
+        mats = self._cache.get(key)
+        if mats is None:
+            mats = _StepMatrices(*self._linear_model(key[1], key[2]), h)
+            self._cache[key] = mats
+        return mats
+
+    # --- contact modes -------------------------------------------------------------------------
+    def _modes(self, x: list[float]) -> tuple[int, int]:
+        st = self.params.stops
+        phi = x[BETA] / self._kg
+        a = self._lead * x[THETA] / self._kG
+        link = -1 if phi < st.link_min else (1 if phi > st.link_max else 0)
+        nut = -1 if a < st.nut_min else (1 if a > st.nut_max else 0)
+        return link, nut
+
+    # --- stepping ------------------------------------------------------------------------------
+    def step(self, x: list[float], v_micro: float, v_macro: float, h: float) -> list[float]:
+        """The state after h seconds of constant applied voltages (a new list)."""
+        modes = self._modes(x)
+        x_new = self._etd2(x, v_micro, v_macro, h, modes)
+        if self._modes(x_new) == modes:
+            return x_new
+        hs = h / SUBSTEPS
+        for _ in range(SUBSTEPS):
+            x = self._etd2(x, v_micro, v_macro, hs, self._modes(x))
+        return x
+
+    def _etd2(
+        self, x: list[float], v_m: float, v_M: float, h: float, modes: tuple[int, int]
+    ) -> list[float]:
+        mats = self._matrices(h, *modes)
+        kg, J, JM = self._kg, self._J, self.params.macro.rotor_inertia
+        phi = x[BETA] / kg
+        s, c = math.sin(phi), math.cos(phi)
+        c_w = s * self._mgl / (kg * J)
+        c_o = self._krn * c / JM
+        st = self.params.stops
+        if modes[0]:
+            stop = st.link_min if modes[0] < 0 else st.link_max
+            c_w += st.link_stiffness * stop / (kg * J)
+        if modes[1]:
+            stop = st.nut_min if modes[1] < 0 else st.nut_max
+            c_o += st.nut_stiffness * stop * self._lead / (self._kG * JM)
+        z = np.array((*x, v_m, v_M, c_w, c_o))
+        y = (mats.pred @ z).tolist()
+        n = self.n
+        xp = [y[i] + s * y[i + n] for i in range(n)]
+        # residual accelerations at the predicted end point
+        phi_p = xp[BETA] / kg
+        a_p = self._lead * xp[THETA] / self._kG
+        lk = self.params.link
+        r_w = -(lk.spring_stiffness * lk.spring_radius * a_p - self._mgl) * (
+            math.sin(phi_p) - s
+        ) / (kg * J)
+        r_o = self._krn * (math.cos(phi_p) - c) / JM
+        return [
+            xp[i] + (w0 + s * w1) * r_w + (o0 + s * o1) * r_o
+            for i, ((w0, w1), (o0, o1)) in enumerate(zip(mats.corr_w, mats.corr_o, strict=True))
+        ]
+
+    def voltage_sensitivity(self, x: list[float], h: float, row: int, motor: int) -> float:
+        """d x(t + h)[row] / d V_motor (0 = micro, 1 = macro) of a step from x, linear part."""
+        mats = self._matrices(h, *self._modes(x))
+        g0, g1 = mats.sens[motor][row]
+        return g0 + math.sin(x[BETA] / self._kg) * g1

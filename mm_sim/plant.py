@@ -1,0 +1,271 @@
+"""The emulated joint: mechanics + electrics + amplifiers + sensors, stepped per control period.
+
+    JointPlant(params, initial, seed)
+        .feedback        MotorFeedback of the present sample (what controllers may read)
+        .ground_truth    GroundTruth of the present sample (analysis only)
+        .step(V_m, V_M)  hold the two voltage commands for one period T, then sample
+        .set_payload_mass(m)   a pick or place: the state does not jump
+
+Each period: the bridges clamp the commands (NaN -> 0 V); the integrator advances the state
+with those voltages; if a current ends the period beyond the bridge's limit, the applied
+voltage is lowered to the value at which it ends exactly at the limit (Newton on the
+integrator's exact voltage-to-current gain; in the quasi-static model the current at the start
+of the period is bounded too), and the period is integrated again. Then the surge budgets are
+booked and the sensors sampled. ROS-free; the node in ``plant_node.py`` wraps it.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+
+from mm_msgs_py.messages import GroundTruth, MotorFeedback
+from mm_msgs_py.validation import ParameterError, check_value, spec_of
+from mm_sim.amplifier import HBridge
+from mm_sim.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
+from mm_sim.integrator import ExponentialIntegrator
+from mm_sim.params import InitialConditions, PlantParams
+from mm_sim.sensors import MotorSensors
+
+LIMIT_ITERATIONS = 4
+LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
+
+
+@dataclass
+class RatingMonitor:
+    """Rated speed and continuous torque are ratings, not physical limits: count violations."""
+
+    rated_speed: float
+    rated_torque: float
+    peak_speed: float = 0.0
+    peak_torque: float = 0.0
+    time_over_speed: float = 0.0
+    time_over_torque: float = 0.0
+    squared_torque_time: float = 0.0  # integral of torque^2 dt, for the RMS
+    elapsed: float = 0.0
+
+    def book(self, speed: float, torque: float, h: float) -> None:
+        self.peak_speed = max(self.peak_speed, abs(speed))
+        self.peak_torque = max(self.peak_torque, abs(torque))
+        if abs(speed) > self.rated_speed:
+            self.time_over_speed += h
+        if abs(torque) > self.rated_torque:
+            self.time_over_torque += h
+        self.squared_torque_time += torque * torque * h
+        self.elapsed += h
+
+    @property
+    def rms_torque(self) -> float:
+        return math.sqrt(self.squared_torque_time / self.elapsed) if self.elapsed else 0.0
+
+
+@dataclass
+class ContactMonitor:
+    link_contact: bool = False
+    nut_contact: bool = False
+    link_contact_time: float = 0.0
+    nut_contact_time: float = 0.0
+
+
+@dataclass
+class PlantStatus:
+    micro: RatingMonitor
+    macro: RatingMonitor
+    contacts: ContactMonitor = field(default_factory=ContactMonitor)
+
+
+class JointPlant:
+    """One macro-micro joint. Time starts at 0 and advances by whole control periods."""
+
+    def __init__(
+        self,
+        params: PlantParams | None = None,
+        initial: InitialConditions | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.params = params = params or PlantParams()
+        initial = initial or InitialConditions()
+        tr = params.transmission
+        self.period = params.control_period
+        self.period_ns = params.control_period_ns
+        self.step_index = 0
+        self._integrator = ExponentialIntegrator(params, initial.payload_mass)
+        x = [
+            tr.micro_motor_angle(initial.link_angle),
+            tr.micro_motor_angle(initial.link_rate),
+            tr.macro_motor_angle(initial.nut_position),
+            tr.macro_motor_angle(initial.nut_rate),
+        ]
+        if params.inductive:
+            x += [0.0, 0.0]
+        self._x = x
+        rng = random.Random(seed)
+        cpt = tr.counts_per_turn
+        self._micro_sensors = MotorSensors(params.micro, params.sensors, cpt, self.period, rng)
+        self._macro_sensors = MotorSensors(params.macro, params.sensors, cpt, self.period, rng)
+        self.micro_amplifier = HBridge(params.amplifier, self.period)
+        self.macro_amplifier = HBridge(params.amplifier, self.period)
+        self.status = PlantStatus(
+            micro=RatingMonitor(params.micro.rated_speed, params.micro.rated_torque),
+            macro=RatingMonitor(params.macro.rated_speed, params.macro.rated_torque),
+        )
+        self._applied = (0.0, 0.0)
+        self._commanded = (0.0, 0.0)
+        self._sample()
+
+    # --- inputs ------------------------------------------------------------------------------
+    @property
+    def payload_mass(self) -> float:
+        return self._integrator.payload_mass
+
+    def set_payload_mass(self, payload_mass: float) -> None:
+        """A pick or a place, effective from the next period; motor angles and rates are kept."""
+        check_value("payload_mass", payload_mass, spec_of(InitialConditions, "payload_mass"))
+        self._integrator.set_payload_mass(float(payload_mass))
+
+    def step(self, v_micro: float, v_macro: float) -> None:
+        """Apply the two voltage commands [V] for one period, then take the next sample."""
+        h = self.period
+        x0 = self._x
+        v_m = self.micro_amplifier.command(float(v_micro))
+        v_M = self.macro_amplifier.command(float(v_macro))
+        clamped = (v_m, v_M)
+        lim_m = self.micro_amplifier.current_limit
+        lim_M = self.macro_amplifier.current_limit
+        p = self.params
+        if not p.inductive:  # the algebraic current jumps with V: bound it at the start too
+            v_m = _bound(v_m, p.micro.back_emf_constant * x0[BETA_RATE], p.micro.resistance * lim_m)
+            v_M = _bound(v_M, p.macro.back_emf_constant * x0[THETA_RATE], p.macro.resistance * lim_M)
+        x = self._integrator.step(x0, v_m, v_M, h)
+        for _ in range(LIMIT_ITERATIONS):
+            i_m, i_M = self._currents(x, v_m, v_M)
+            over_m = abs(i_m) > lim_m * (1.0 + LIMIT_RTOL)
+            over_M = abs(i_M) > lim_M * (1.0 + LIMIT_RTOL)
+            if not (over_m or over_M):
+                break
+            if over_m:
+                v_m = self._limited_voltage(x0, 0, v_m, i_m, lim_m)
+            if over_M:
+                v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
+            x = self._integrator.step(x0, v_m, v_M, h)
+        self._x = x
+        self._applied = (v_m, v_M)
+        self._commanded = (float(v_micro), float(v_macro))
+        i_m, i_M = self._currents(x, v_m, v_M)
+        self.micro_amplifier.end_period(i_m, v_m != clamped[0])
+        self.macro_amplifier.end_period(i_M, v_M != clamped[1])
+        self.step_index += 1
+        self._book(x, i_m, i_M)
+        self._sample()
+
+    # --- outputs -----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.step_index * self.period
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.step_index * self.period_ns
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """The model state x (see ``dynamics``), a copy."""
+        return tuple(self._x)
+
+    @property
+    def link_angle(self) -> float:
+        return self._x[BETA] / self.params.transmission.micro_gear_ratio
+
+    @property
+    def nut_position(self) -> float:
+        return self.params.transmission.nut_position(self._x[THETA])
+
+    @property
+    def feedback(self) -> MotorFeedback:
+        return self._feedback
+
+    @property
+    def ground_truth(self) -> GroundTruth:
+        x, p = self._x, self.params
+        tr = p.transmission
+        i_m, i_M = self._currents(x, *self._applied)
+        phi = x[BETA] / tr.micro_gear_ratio
+        a = tr.nut_position(x[THETA])
+        return GroundTruth(
+            stamp_ns=self.stamp_ns,
+            link_angle=phi,
+            link_rate=x[BETA_RATE] / tr.micro_gear_ratio,
+            nut_position=a,
+            nut_rate=tr.nut_position(x[THETA_RATE]),
+            micro_angle=x[BETA],
+            micro_rate=x[BETA_RATE],
+            macro_angle=x[THETA],
+            macro_rate=x[THETA_RATE],
+            micro_current=i_m,
+            macro_current=i_M,
+            micro_link_torque=tr.micro_gear_ratio * p.micro.torque_constant * i_m,
+            spring_force_on_nut=self._integrator.model.spring_force_on_nut(phi, a),
+            payload_mass=self.payload_mass,
+            micro_voltage_applied=self._applied[0],
+            macro_voltage_applied=self._applied[1],
+            micro_voltage_command=self._commanded[0],
+            macro_voltage_command=self._commanded[1],
+            micro_current_limit=self.micro_amplifier.current_limit,
+            macro_current_limit=self.macro_amplifier.current_limit,
+        )
+
+    # --- internals ---------------------------------------------------------------------------
+    def _currents(self, x: list[float], v_m: float, v_M: float) -> tuple[float, float]:
+        if self.params.inductive:
+            return x[MICRO_CURRENT], x[MACRO_CURRENT]
+        mi, ma = self.params.micro, self.params.macro
+        return (
+            (v_m - mi.back_emf_constant * x[BETA_RATE]) / mi.resistance,
+            (v_M - ma.back_emf_constant * x[THETA_RATE]) / ma.resistance,
+        )
+
+    def _limited_voltage(self, x0: list[float], motor: int, v: float, i: float, lim: float) -> float:
+        """The voltage at which the current ends the period at +-lim (one Newton step)."""
+        p, h = self.params, self.period
+        m = p.micro if motor == 0 else p.macro
+        if p.inductive:
+            gain = self._integrator.voltage_sensitivity(x0, h, (MICRO_CURRENT, MACRO_CURRENT)[motor], motor)
+        else:  # I = (V - k_b w) / R
+            dw = self._integrator.voltage_sensitivity(x0, h, (BETA_RATE, THETA_RATE)[motor], motor)
+            gain = (1.0 - m.back_emf_constant * dw) / m.resistance
+        if gain <= 0.0:
+            raise ParameterError(f"non-positive voltage-to-current gain {gain} (motor {motor})")
+        v_new = v + (math.copysign(lim, i) - i) / gain
+        v_max = p.amplifier.max_voltage
+        return min(max(v_new, -v_max), v_max)
+
+    def _book(self, x: list[float], i_m: float, i_M: float) -> None:
+        p, h, st = self.params, self.period, self.status
+        st.micro.book(x[BETA_RATE], p.micro.torque_constant * i_m, h)
+        st.macro.book(x[THETA_RATE], p.macro.torque_constant * i_M, h)
+        stops, c = p.stops, st.contacts
+        phi, a = self.link_angle, self.nut_position
+        c.link_contact = not stops.link_min <= phi <= stops.link_max
+        c.nut_contact = not stops.nut_min <= a <= stops.nut_max
+        c.link_contact_time += h if c.link_contact else 0.0
+        c.nut_contact_time += h if c.nut_contact else 0.0
+
+    def _sample(self) -> None:
+        x = self._x
+        v_m, v_M = self._applied
+        i_m, i_M = self._currents(x, v_m, v_M)
+        ms, Ms = self._micro_sensors, self._macro_sensors
+        self._feedback = MotorFeedback(
+            stamp_ns=self.stamp_ns,
+            micro_counts=ms.counts(x[BETA]),
+            macro_counts=Ms.counts(x[THETA]),
+            micro_velocity=ms.velocity(v_m, i_m),
+            macro_velocity=Ms.velocity(v_M, i_M),
+            micro_current=ms.current(i_m),
+            macro_current=Ms.current(i_M),
+        )
+
+
+def _bound(v: float, center: float, half_width: float) -> float:
+    return min(max(v, center - half_width), center + half_width)

@@ -1,0 +1,40 @@
+"""ament_python package mm_arm: also installable with plain pip (console scripts on PATH)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "mm_arm"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["mm_msgs_py", "mm_msgs_py.*", "mm_sim", "mm_sim.*",
+                                    "mm_control", "mm_control.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    package_data={"mm_sim": ["py.typed"], "mm_control": ["py.typed"], "mm_msgs_py": ["py.typed"]},
+    python_requires=">=3.10",
+    install_requires=["numpy", "scipy", "PyYAML"],
+    extras_require={
+        # A machine without a system ROS 2 install gets rclpy and the messages as wheels.
+        "ros-wheels": [
+            "ros-rclpy", "ros-std-msgs", "ros-sensor-msgs", "ros-trajectory-msgs",
+            "ros-rosgraph-msgs", "ros-diagnostic-msgs", "ros-std-srvs", "ros-rmw-fastrtps-cpp",
+        ],
+        "test": ["pytest", "ruff"],
+    },
+    zip_safe=True,
+    maintainer="mm_arm developers",
+    maintainer_email="mm-arm@example.com",
+    description="ROS 2 emulation of the Delft robot arm macro-micro joint and its controllers",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "mm_plant = mm_sim.plant_node:main",
+        ],
+    },
+)
