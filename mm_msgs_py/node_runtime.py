@@ -1,0 +1,50 @@
+"""What every mm_arm node's ``main`` shares: init, spin, clean exit on SIGINT/SIGTERM.
+
+A node's ``main`` is one line: ``return run_node(PlantNode, args)``. A configuration error
+(``ParameterError``) is reported in one line and exits with code 2; SIGINT/SIGTERM end the spin
+and exit with 0; any other exception propagates (non-zero exit).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from mm_msgs_py.validation import ParameterError
+
+EXIT_OK = 0
+EXIT_CONFIG_ERROR = 2
+EXIT_RUNTIME_ERROR = 1
+
+
+class PeerTimeoutError(RuntimeError):
+    """A peer the node depends on stopped answering (the message names the topic)."""
+
+
+def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    code = EXIT_OK
+    try:
+        node = node_factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as err:
+        print(f"[mm_arm] configuration error: {err}", file=sys.stderr)
+        code = EXIT_CONFIG_ERROR
+    except PeerTimeoutError as err:
+        print(f"[mm_arm] {err}", file=sys.stderr)
+        code = EXIT_RUNTIME_ERROR
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = EXIT_OK
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

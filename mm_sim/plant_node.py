@@ -1,0 +1,377 @@
+"""``mm_plant``: the joint's hardware (mechanics, amplifiers, encoders) as a ROS 2 node.
+
+Publishes ``motors/feedback`` and ``plant/ground_truth`` once per control period (stamped with
+the sample time), ``plant/diagnostics`` at 10 Hz of its own time, and ``/clock`` in lockstep.
+Subscribes the two voltage commands, each held over the next period.
+
+lockstep  The plant owns time (from 0). Sample k goes out; the plant waits for one message on
+          each voltage topic; then it integrates to (k+1) T. Before sample 0 it waits for its
+          peers (a feedback subscriber, a publisher on each command topic). A pending sample
+          that is not answered within ``resend_period`` (wall time) is re-sent with the same
+          stamp, which controllers ignore if they answered it already; after ``peer_timeout``
+          the node fails with an error naming the silent topic(s).
+realtime  A wall-clock timer steps the plant; the last command is held (zero-order hold); a
+          period without a new command counts as late; after ``watchdog_timeout`` without any
+          command both amplifiers are zeroed until commands return.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from mm_msgs_py import topics
+from mm_msgs_py.messages import ns_to_stamp
+from mm_msgs_py.node_runtime import PeerTimeoutError, run_node
+from mm_msgs_py.qos import qos_for
+from mm_msgs_py.units import Transmission
+from mm_msgs_py.validation import ParameterError, check_value, spec_of
+from mm_sim.params import InitialConditions, PlantParams, SensorParams
+from mm_sim.plant import JointPlant
+
+MODES = ("lockstep", "realtime")
+DIAGNOSTICS_PERIOD = 0.1  # s of plant time
+
+# name: (default, description). Ranges come from the dataclass declarations.
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "payload_mass": (2.0, "true payload [kg]; settable at run time (a pick or place)"),
+    "initial_link_angle": (math.pi / 2, "phi(0) [rad], 0 = upright"),
+    "initial_nut_position": (0.184, "a(0) [m]"),
+    "electrical_model": ("inductive", "inductive | quasi_static"),
+    "control_period": (0.001, "T [s]"),
+    "mode": ("lockstep", "lockstep | realtime"),
+    "seed": (0, "seed of the sensor noise"),
+    "duration": (0.0, "stop stepping at this plant time [s]; 0 = run until shut down"),
+    "counts_per_turn": (512, "encoder resolution [counts per motor turn]"),
+    "back_emf_noise_std": (0.02, "noise on the back-EMF voltage [V]; 0 = off"),
+    "velocity_filter_time_constant": (0.002, "back-EMF velocity filter [s]; 0 = off"),
+    "current_noise_std": (0.005, "noise on the measured current [A]; 0 = off"),
+    "startup_timeout": (0.0, "lockstep: fail if peers are missing this long [s]; 0 = wait"),
+    "peer_timeout": (10.0, "lockstep: fail when a command is this late [s wall]"),
+    "resend_period": (0.2, "lockstep: re-send an unanswered sample after this [s wall]"),
+    "watchdog_timeout": (0.05, "realtime: zero the amplifiers after this without commands [s]"),
+}
+RUNTIME_SETTABLE = {"payload_mass"}
+POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
+
+
+def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions]:
+    """Build and validate the model's parameters from the node's parameter values."""
+    for name in POSITIVE_WALL_TIMES:
+        if not isinstance(values[name], (int, float)) or not values[name] > 0:
+            raise ParameterError(f"{name} = {values[name]!r} s must be a number > 0")
+    for name in ("startup_timeout", "duration"):
+        if not isinstance(values[name], (int, float)) or not values[name] >= 0:
+            raise ParameterError(f"{name} = {values[name]!r} s must be a number >= 0")
+    if values["mode"] not in MODES:
+        raise ParameterError(f"mode = {values['mode']!r} is not one of {MODES}")
+    if not isinstance(values["seed"], int) or isinstance(values["seed"], bool):
+        raise ParameterError(f"seed = {values['seed']!r} must be an integer")
+    params = PlantParams(
+        electrical_model=values["electrical_model"],
+        control_period=float(values["control_period"]),
+        transmission=Transmission(counts_per_turn=values["counts_per_turn"]),
+        sensors=SensorParams(
+            back_emf_noise_std=float(values["back_emf_noise_std"]),
+            velocity_filter_time_constant=float(values["velocity_filter_time_constant"]),
+            current_noise_std=float(values["current_noise_std"]),
+        ),
+    )
+    initial = InitialConditions(
+        link_angle=float(values["initial_link_angle"]),
+        nut_position=float(values["initial_nut_position"]),
+        payload_mass=float(values["payload_mass"]),
+    )
+    return params, initial
+
+
+class PlantNode(Node):
+    """The plant emulator node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("mm_plant", **kwargs)
+        for name, (default, doc) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.params, initial = plant_config(values)
+        self.mode: str = values["mode"]
+        self.duration: float = float(values["duration"])
+        self._startup_timeout = float(values["startup_timeout"])
+        self._peer_timeout = float(values["peer_timeout"])
+        self._resend_period = float(values["resend_period"])
+        self._watchdog_timeout = float(values["watchdog_timeout"])
+        self.plant = JointPlant(self.params, initial, seed=values["seed"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.finished = False
+
+        self._feedback_pub = self.create_publisher(
+            JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        self._truth_pub = self.create_publisher(
+            JointState, topics.GROUND_TRUTH, qos_for(topics.GROUND_TRUTH)
+        )
+        self._diag_pub = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS)
+        )
+        self._clock_pub = (
+            self.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK))
+            if self.mode == "lockstep"
+            else None
+        )
+        self.create_subscription(
+            Float64, topics.MICRO_VOLTAGE_COMMAND, self._on_micro,
+            qos_for(topics.MICRO_VOLTAGE_COMMAND),
+        )
+        self.create_subscription(
+            Float64, topics.MACRO_VOLTAGE_COMMAND, self._on_macro,
+            qos_for(topics.MACRO_VOLTAGE_COMMAND),
+        )
+        # Reused message objects: no allocation on the hot path.
+        self._feedback_msg = JointState()
+        self._truth_msg = JointState()
+        self._clock_msg = Clock()
+        self._diag_every = max(1, round(DIAGNOSTICS_PERIOD / self.params.control_period))
+
+        self._micro: float | None = None  # answer to the pending sample (lockstep)
+        self._macro: float | None = None
+        self._held = [0.0, 0.0]  # last commands (realtime zero-order hold)
+        self._last_command_wall = [time.monotonic()] * 2
+        self.late_commands = [0, 0]
+        self.watchdog_trips = 0
+        self._watchdog_active = False
+        self.resends = 0
+        self.resends_for_sample = 0
+        self.started = False
+        self._created = time.monotonic()
+        self._sent_wall = 0.0
+        self._last_wait_log = 0.0
+
+        if self.mode == "lockstep":
+            self._wait_timer = self.create_timer(0.02, self._lockstep_supervise)
+        else:
+            self._rt_timer = self.create_timer(self.params.control_period, self._realtime_tick)
+            self.started = True
+            self._publish_sample()
+        self.get_logger().info(
+            f"mm_plant up: mode={self.mode}, model={self.params.electrical_model}, "
+            f"T={self.params.control_period} s, m={self.plant.payload_mass} kg, "
+            f"phi0={math.degrees(initial.link_angle):.1f} deg, a0={initial.nut_position} m"
+        )
+
+    # --- parameters --------------------------------------------------------------------------
+    def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
+        for change in changes:
+            if change.name not in RUNTIME_SETTABLE:
+                return SetParametersResult(
+                    successful=False, reason=f"{change.name} is read-only at run time"
+                )
+            try:
+                check_value(change.name, change.value, spec_of(InitialConditions, change.name))
+            except ParameterError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        for change in changes:  # all valid: apply
+            self.plant.set_payload_mass(float(change.value))
+            self.get_logger().info(f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s")
+        return SetParametersResult(successful=True)
+
+    # --- commands ----------------------------------------------------------------------------
+    def _on_micro(self, msg: Float64) -> None:
+        self._on_command(0, msg.data)
+
+    def _on_macro(self, msg: Float64) -> None:
+        self._on_command(1, msg.data)
+
+    def _on_command(self, motor: int, volts: float) -> None:
+        self._last_command_wall[motor] = time.monotonic()
+        if self.mode == "realtime":
+            self._held[motor] = volts
+            return
+        if not self.started or self.finished:
+            return
+        if motor == 0:
+            if self._micro is not None:
+                self.get_logger().warning("two micro commands for one sample: is a second "
+                                       "controller publishing?", throttle_duration_sec=5.0)
+            self._micro = volts
+        else:
+            if self._macro is not None:
+                self.get_logger().warning("two macro commands for one sample: is a second "
+                                       "controller publishing?", throttle_duration_sec=5.0)
+            self._macro = volts
+        if self._micro is not None and self._macro is not None:
+            v_m, v_M = self._micro, self._macro
+            self._micro = self._macro = None
+            self._advance(v_m, v_M)
+            if not self.finished:
+                self._publish_sample()
+
+    # --- lockstep ----------------------------------------------------------------------------
+    def _peers_missing(self) -> list[str]:
+        missing = []
+        if self._feedback_pub.get_subscription_count() == 0:
+            missing.append(f"a subscriber on {self._feedback_pub.topic_name}")
+        for topic in (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND):
+            if self.count_publishers(self.resolve_topic_name(topic)) == 0:
+                missing.append(f"a publisher on {self.resolve_topic_name(topic)}")
+        return missing
+
+    def _lockstep_supervise(self) -> None:
+        now = time.monotonic()
+        if self.finished:
+            return
+        if not self.started:
+            missing = self._peers_missing()
+            if not missing:
+                self.started = True
+                self.get_logger().info("peers found: starting lockstep at t=0")
+                self._publish_sample()
+                return
+            waited = now - self._created
+            if self._startup_timeout and waited > self._startup_timeout:
+                raise PeerTimeoutError(
+                    f"mm_plant: no peers after {waited:.1f} s; missing " + ", ".join(missing)
+                )
+            if now - self._last_wait_log > 5.0:
+                self._last_wait_log = now
+                self.get_logger().info("waiting for " + ", ".join(missing))
+            return
+        waited = now - self._sent_wall
+        if waited > self._peer_timeout:
+            silent = [
+                self.resolve_topic_name(topic)
+                for topic, answer in (
+                    (topics.MICRO_VOLTAGE_COMMAND, self._micro),
+                    (topics.MACRO_VOLTAGE_COMMAND, self._macro),
+                )
+                if answer is None
+            ]
+            raise PeerTimeoutError(
+                f"mm_plant: no answer to the sample at t={self.plant.time:.3f} s for "
+                f"{waited:.1f} s on " + ", ".join(silent)
+            )
+        if waited > self._resend_period * (1 + self.resends_for_sample):
+            self.resends += 1
+            self.resends_for_sample += 1
+            self._publish_sample(resend=True)
+
+    # --- realtime ----------------------------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        now = time.monotonic()
+        stale = [now - t > self._watchdog_timeout for t in self._last_command_wall]
+        for motor in (0, 1):
+            if now - self._last_command_wall[motor] > self.params.control_period * 1.5:
+                self.late_commands[motor] += 1
+        if any(stale):
+            if not self._watchdog_active:
+                self._watchdog_active = True
+                self.watchdog_trips += 1
+                self.get_logger().warning("watchdog: no commands, amplifiers zeroed")
+            v_m = v_M = 0.0
+        else:
+            if self._watchdog_active:
+                self._watchdog_active = False
+                self.get_logger().info("watchdog: commands back, amplifiers resume")
+            v_m, v_M = self._held
+        self._advance(v_m, v_M)
+        if not self.finished:
+            self._publish_sample()
+
+    # --- shared ------------------------------------------------------------------------------
+    def _advance(self, v_m: float, v_M: float) -> None:
+        self.plant.step(v_m, v_M)
+        if self.duration and self.plant.time >= self.duration - 0.5 * self.params.control_period:
+            self._publish_sample()
+            self.finished = True
+            self.get_logger().info(f"duration reached at t={self.plant.time:.3f} s")
+
+    def _stamp_ns(self) -> int:
+        if self.mode == "lockstep":
+            return self.plant.stamp_ns
+        return self.get_clock().now().nanoseconds
+
+    def _publish_sample(self, resend: bool = False) -> None:
+        stamp = self._stamp_ns()
+        if not resend:
+            self.resends_for_sample = 0
+        self._sent_wall = time.monotonic() if not resend else self._sent_wall
+        if self._clock_pub is not None and not resend:
+            ns_to_stamp(stamp, self._clock_msg.clock)
+            self._clock_pub.publish(self._clock_msg)
+        fb = self.plant.feedback.to_msg(self._feedback_msg)
+        ns_to_stamp(stamp, fb.header.stamp)
+        if not resend:
+            truth = self.plant.ground_truth.to_msg(self._truth_msg)
+            ns_to_stamp(stamp, truth.header.stamp)
+            self._truth_pub.publish(truth)
+            if self.plant.step_index % self._diag_every == 0:
+                self._publish_diagnostics(stamp)
+        self._feedback_pub.publish(fb)
+
+    def _publish_diagnostics(self, stamp_ns: int) -> None:
+        arr = DiagnosticArray()
+        ns_to_stamp(stamp_ns, arr.header.stamp)
+        plant, status = self.plant, self.plant.status
+        for label, amp, rating in (
+            ("micro", plant.micro_amplifier, status.micro),
+            ("macro", plant.macro_amplifier, status.macro),
+        ):
+            s = amp.status
+            level = DiagnosticStatus.OK
+            if s.current_limit < amp.params.surge_current or s.invalid_commands:
+                level = DiagnosticStatus.WARN
+            arr.status.append(_status(
+                f"mm_plant: {label} amplifier", level, "current limit / clamp / invalid",
+                current_limit_A=s.current_limit, surge_budget_s=s.surge_budget,
+                current_limited_periods=s.current_limited_periods,
+                clamped_commands=s.clamped_commands, invalid_commands=s.invalid_commands,
+                longest_run_above_continuous_s=s.longest_run_above_continuous,
+            ))
+            over = rating.time_over_speed > 0 or rating.time_over_torque > 0
+            arr.status.append(_status(
+                f"mm_plant: {label} motor ratings",
+                DiagnosticStatus.WARN if over else DiagnosticStatus.OK,
+                "rated speed / continuous torque exceeded" if over else "within ratings",
+                peak_speed_rad_s=rating.peak_speed, rated_speed_rad_s=rating.rated_speed,
+                time_over_speed_s=rating.time_over_speed, peak_torque_Nm=rating.peak_torque,
+                rms_torque_Nm=rating.rms_torque, rated_torque_Nm=rating.rated_torque,
+                time_over_torque_s=rating.time_over_torque,
+            ))
+        c = status.contacts
+        arr.status.append(_status(
+            "mm_plant: hard stops",
+            DiagnosticStatus.WARN if (c.link_contact or c.nut_contact) else DiagnosticStatus.OK,
+            "in contact" if (c.link_contact or c.nut_contact) else "free",
+            link_contact=c.link_contact, nut_contact=c.nut_contact,
+            link_contact_time_s=c.link_contact_time, nut_contact_time_s=c.nut_contact_time,
+        ))
+        arr.status.append(_status(
+            "mm_plant: timing", DiagnosticStatus.OK, self.mode,
+            resends=self.resends, late_micro_commands=self.late_commands[0],
+            late_macro_commands=self.late_commands[1], watchdog_trips=self.watchdog_trips,
+            watchdog_active=self._watchdog_active,
+        ))
+        self._diag_pub.publish(arr)
+
+
+def _status(name: str, level: bytes, message: str, **values: Any) -> DiagnosticStatus:
+    return DiagnosticStatus(
+        level=level, name=name, message=message, hardware_id="mm_arm",
+        values=[KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+                for k, v in values.items()],
+    )
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
