@@ -24,8 +24,7 @@ The ROS message packages are imported lazily, so the dataclasses work without RO
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
 
@@ -74,9 +73,11 @@ def _check_names(msg: Any, expected: tuple[str, ...]) -> None:
             )
 
 
-@dataclass(frozen=True)
-class MotorFeedback:
-    """One sample of ``motors/feedback``: raw counts, back-EMF velocity, measured current."""
+class MotorFeedback(NamedTuple):
+    """One sample of ``motors/feedback``: raw counts, back-EMF velocity, measured current.
+
+    A NamedTuple (immutable, typed, cheap to build: the plant makes one every period).
+    """
 
     stamp_ns: int
     micro_counts: int
@@ -100,8 +101,8 @@ class MotorFeedback:
         _check_names(msg, FEEDBACK_NAMES)
         return cls(
             stamp_ns=stamp_to_ns(msg.header.stamp),
-            micro_counts=int(round(msg.position[0])),
-            macro_counts=int(round(msg.position[1])),
+            micro_counts=round(msg.position[0]),
+            macro_counts=round(msg.position[1]),
             micro_velocity=float(msg.velocity[0]),
             macro_velocity=float(msg.velocity[1]),
             micro_current=float(msg.effort[0]),
@@ -109,8 +110,7 @@ class MotorFeedback:
         )
 
 
-@dataclass(frozen=True)
-class GroundTruth:
+class GroundTruth(NamedTuple):
     """One sample of ``plant/ground_truth`` (see the module docstring for the layout)."""
 
     stamp_ns: int

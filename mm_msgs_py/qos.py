@@ -1,16 +1,18 @@
 """QoS profiles of the graph, defined once (imports rclpy).
 
-| topic                         | reliability | durability      | history      | why                      |
-|-------------------------------|-------------|-----------------|--------------|--------------------------|
-| /clock                        | reliable    | volatile        | keep last 10 | lockstep time must arrive; rclpy's best-effort clock subscriber still matches |
-| motors/feedback               | reliable    | volatile        | keep last 100| lockstep relies on every sample; a default-QoS subscriber interoperates |
-| */voltage_command             | reliable    | volatile        | keep last 100| one answer per sample, none lost |
-| payload/mass_estimate         | reliable    | volatile        | keep last 10 |                          |
-| plant/ground_truth            | reliable    | volatile        | keep last 100| recorded for analysis    |
-| plant/diagnostics             | reliable    | volatile        | keep last 10 |                          |
-| goal                          | reliable    | volatile        | keep last 10 |                          |
-| trajectory                    | reliable    | transient local | keep last 1  | latched: a late tracking node gets the current plan |
+| topic                 | reliability | durability      | depth | why                         |
+|-----------------------|-------------|-----------------|-------|-----------------------------|
+| /clock                | reliable    | volatile        | 10    | rclpy's clock sub matches   |
+| motors/feedback       | reliable    | volatile        | 100   | lockstep needs every sample |
+| */voltage_command     | reliable    | volatile        | 100   | one answer per sample       |
+| payload/mass_estimate | reliable    | volatile        | 10    |                             |
+| plant/ground_truth    | reliable    | volatile        | 100   | recorded for analysis       |
+| plant/diagnostics     | reliable    | volatile        | 10    |                             |
+| goal                  | reliable    | volatile        | 10    |                             |
+| trajectory            | reliable    | transient local | 1     | latched for late joiners    |
 
+A plain default-QoS (reliable, volatile, keep last 10) publisher or subscriber matches every
+topic but ``trajectory``, where a subscriber needs transient local to get the latched plan.
 Real-time mode uses the same profiles: every topic stays reliable so a plain default-QoS
 (reliable, keep last 10) publisher or subscriber always matches; keep-last bounds the latency.
 """

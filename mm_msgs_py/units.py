@@ -24,9 +24,13 @@ TWO_PI = 2.0 * math.pi
 class Transmission(Validated):
     """Gearing and encoder resolution of the joint; the one source of truth for conversions."""
 
-    micro_gear_ratio: float = quantity(410.0, "-", 1.0, 1e4, "k_g: micro motor turns per link turn")
+    micro_gear_ratio: float = quantity(
+        410.0, "-", 1.0, 1e4, "k_g: micro motor turns per link turn"
+    )
     lead_pitch: float = quantity(0.00254, "m", 1e-4, 0.1, "p: nut travel per lead-screw turn")
-    macro_gear_ratio: float = quantity(1.0, "-", 0.01, 1e3, "k_G: macro motor turns per screw turn")
+    macro_gear_ratio: float = quantity(
+        1.0, "-", 0.01, 1e3, "k_G: macro motor turns per screw turn"
+    )
     counts_per_turn: int = quantity(512, "-", 1, 1e7, "cpt: encoder counts per motor turn", True)
 
     @property
@@ -77,4 +81,3 @@ class Transmission(Validated):
 
     def macro_counts(self, a: float) -> int:
         return self.counts(self.macro_motor_angle(a))
-

@@ -36,21 +36,23 @@ class HBridge:
         self.params = params
         self.period = period
         self._recovery_rate = params.surge_duration / params.surge_recovery_time
+        self._v_max = params.max_voltage
         self._continuous_only = False
-        self.status = AmplifierStatus(current_limit=params.surge_current,
-                                      surge_budget=params.surge_duration)
+        self.status = AmplifierStatus(
+            current_limit=params.surge_current, surge_budget=params.surge_duration
+        )
         self._update_limit()
 
     def command(self, volts: float) -> float:
         """The voltage the bridge will try to apply for a command (clamped, NaN -> 0 V)."""
+        v_max = self._v_max
+        if -v_max <= volts <= v_max:  # the common case first (False for NaN)
+            return float(volts)
         if not math.isfinite(volts):
             self.status.invalid_commands += 1
             return 0.0
-        v_max = self.params.max_voltage
-        if abs(volts) > v_max:
-            self.status.clamped_commands += 1
-            return math.copysign(v_max, volts)
-        return volts
+        self.status.clamped_commands += 1
+        return math.copysign(v_max, volts)
 
     @property
     def current_limit(self) -> float:

@@ -58,7 +58,7 @@ class JointModel:
             nut_contact_damping=2.0 * zeta * math.sqrt(st.nut_stiffness * nut_mass),
         )
 
-    # --- kinematics ------------------------------------------------------------------------------
+    # --- kinematics ----------------------------------------------------------------------
     def link_angle(self, x: Sequence[float]) -> float:
         return x[BETA] / self.params.transmission.micro_gear_ratio
 
@@ -97,7 +97,7 @@ class JointModel:
         lk = self.params.link
         return lk.spring_stiffness * (a - lk.spring_radius * math.cos(phi))
 
-    # --- equations ---------------------------------------------------------------------------------
+    # --- equations ----------------------------------------------------------------------
     def derivatives(self, t: float, x: Sequence[float], u: Sequence[float]) -> np.ndarray:
         """dx/dt for applied voltages u = [V_m, V_M] (time-invariant: t is unused)."""
         del t
@@ -130,7 +130,7 @@ class JointModel:
         di_M = (u[1] - ma.resistance * i_M - ma.back_emf_constant * wM) / ma.inductance
         return np.array((wm, wm_dot, wM, wM_dot, di_m, di_M))
 
-    # --- energy ------------------------------------------------------------------------------------
+    # --- energy ----------------------------------------------------------------------
     def stored_energy(self, x: Sequence[float]) -> float:
         """Kinetic + magnetic + spring + gravity + contact energy [J]."""
         p, st = self.params, self.params.stops
@@ -161,9 +161,10 @@ class JointModel:
         if not st.link_min <= phi <= st.link_max:
             damping += self.link_contact_damping * (x[BETA_RATE] / tr.micro_gear_ratio) ** 2
         if not st.nut_min <= a <= st.nut_max:
-            damping += self.nut_contact_damping * (
-                tr.screw_lead * x[THETA_RATE] / tr.macro_gear_ratio
-            ) ** 2
+            damping += (
+                self.nut_contact_damping
+                * (tr.screw_lead * x[THETA_RATE] / tr.macro_gear_ratio) ** 2
+            )
         return p_in, copper, damping
 
 

@@ -10,7 +10,8 @@ the spring's pull on the link linearized in the nut position (k r n theta sigma_
 and the linear spring-damper of any hard stop in contact. c_W, c_O are the frozen gravity and
 spring-offset accelerations. The residual r collects what changes with phi inside the step:
 
-    r_W = -(k a r - m g l)(sin phi - sin phi_n) / (k_g J),   r_O = (n/k_G) k r (cos phi - cos phi_n) / J_M
+    r_W = -(k a r - m g l)(sin phi - sin phi_n) / (k_g J)
+    r_O = (n/k_G) k r (cos phi - cos phi_n) / J_M
 
 so r(x_n) = 0 and r stays of order phi' T. The step is the second-order exponential
 time-differencing scheme ETD2RK (Cox & Matthews 2002):
@@ -52,7 +53,7 @@ N_INPUTS = 4  # V_m, V_M, c_W (micro acceleration), c_O (macro acceleration)
 class _StepMatrices:
     """e^{AT}, T phi_1(AT) B and T phi_2(AT) B for one (mass, T, contact mode), sigma-affine."""
 
-    __slots__ = ("n", "pred", "corr_w", "corr_o", "sens")
+    __slots__ = ("corr", "n", "pred", "sens")
 
     def __init__(self, A0: np.ndarray, A1: np.ndarray, Bm: np.ndarray, h: float) -> None:
         n = A0.shape[0]
@@ -68,8 +69,8 @@ class _StepMatrices:
         # predictor: rows 0..n-1 are sigma^0 terms, rows n..2n-1 the sigma^1 terms
         self.pred = np.vstack([F0[:, : n + N_INPUTS], F1[:, : n + N_INPUTS]])
         phi2 = n + N_INPUTS
-        self.corr_w = [(F0[i, phi2 + 2], F1[i, phi2 + 2]) for i in range(n)]
-        self.corr_o = [(F0[i, phi2 + 3], F1[i, phi2 + 3]) for i in range(n)]
+        # corrector columns T phi_2(AT) e_W and e_O, as (w0, w1, o0, o1) lists over the rows
+        self.corr = tuple(F[:, phi2 + j].tolist() for j in (2, 3) for F in (F0, F1))
         # d x_{n+1} / d V for the current limiter: (micro column, macro column), sigma-affine
         self.sens = (
             [(F0[i, n], F1[i, n]) for i in range(n)],
@@ -91,14 +92,26 @@ class ExponentialIntegrator:
         self._cache: dict[tuple[float, int, int], _StepMatrices] = {}
         self.set_payload_mass(payload_mass)
 
-    # --- model -------------------------------------------------------------------------------
+    # --- model ----------------------------------------------------------------------
     def set_payload_mass(self, payload_mass: float) -> None:
         """Rebuild for a new payload (the state is kept: a pick does not jump the motors)."""
         lk = self.params.link
         self.model = JointModel.from_params(self.params, payload_mass)
         self.payload_mass = payload_mass
         self._J = self.model.micro_inertia
-        self._mgl = payload_mass * lk.gravity * lk.link_length
+        kg, JM, st = self._kg, self.params.macro.rotor_inertia, self.params.stops
+        # accelerations [rad/s^2] the step needs, precomputed for the hot path
+        self._gravity_accel = payload_mass * lk.gravity * lk.link_length / (kg * self._J)
+        self._spring_on_link_accel = self._krn / (kg * self._J)  # per rad of theta
+        self._spring_accel = self._krn / JM  # spring's pull on the nut at cos(phi) = 1
+        self._link_stop_accel = {
+            m: st.link_stiffness * stop / (kg * self._J)
+            for m, stop in ((-1, st.link_min), (1, st.link_max))
+        }
+        self._nut_stop_accel = {
+            m: st.nut_stiffness * stop * self._lead / (self._kG * JM)
+            for m, stop in ((-1, st.nut_min), (1, st.nut_max))
+        }
         self._cache.clear()
 
     def _linear_model(self, link_contact: bool, nut_contact: bool):
@@ -125,11 +138,11 @@ class ExponentialIntegrator:
             Bm[MICRO_CURRENT, 0] = 1.0 / mi.inductance
             Bm[MACRO_CURRENT, 1] = 1.0 / ma.inductance
         else:  # I = (V - k_b w) / R folded into the mechanics
-            A0[BETA_RATE, BETA_RATE] -= mi.torque_constant * mi.back_emf_constant / (
-                mi.resistance * J
+            A0[BETA_RATE, BETA_RATE] -= (
+                mi.torque_constant * mi.back_emf_constant / (mi.resistance * J)
             )
-            A0[THETA_RATE, THETA_RATE] -= ma.torque_constant * ma.back_emf_constant / (
-                ma.resistance * JM
+            A0[THETA_RATE, THETA_RATE] -= (
+                ma.torque_constant * ma.back_emf_constant / (ma.resistance * JM)
             )
             Bm[BETA_RATE, 0] = mi.torque_constant / (mi.resistance * J)
             Bm[THETA_RATE, 1] = ma.torque_constant / (ma.resistance * JM)
@@ -153,7 +166,8 @@ class ExponentialIntegrator:
         return mats
 
     # --- contact modes -------------------------------------------------------------------------
-    def _modes(self, x: list[float]) -> tuple[int, int]:
+    def contact_modes(self, x: list[float]) -> tuple[int, int]:
+        """(link, nut) contact mode: -1 past the lower stop, +1 past the upper one, 0 free."""
         st = self.params.stops
         phi = x[BETA] / self._kg
         a = self._lead * x[THETA] / self._kG
@@ -161,53 +175,46 @@ class ExponentialIntegrator:
         nut = -1 if a < st.nut_min else (1 if a > st.nut_max else 0)
         return link, nut
 
-    # --- stepping ------------------------------------------------------------------------------
+    # --- stepping ----------------------------------------------------------------------
     def step(self, x: list[float], v_micro: float, v_macro: float, h: float) -> list[float]:
         """The state after h seconds of constant applied voltages (a new list)."""
-        modes = self._modes(x)
+        modes = self.contact_modes(x)
         x_new = self._etd2(x, v_micro, v_macro, h, modes)
-        if self._modes(x_new) == modes:
+        if self.contact_modes(x_new) == modes:
             return x_new
         hs = h / SUBSTEPS
         for _ in range(SUBSTEPS):
-            x = self._etd2(x, v_micro, v_macro, hs, self._modes(x))
+            x = self._etd2(x, v_micro, v_macro, hs, self.contact_modes(x))
         return x
 
     def _etd2(
         self, x: list[float], v_m: float, v_M: float, h: float, modes: tuple[int, int]
     ) -> list[float]:
         mats = self._matrices(h, *modes)
-        kg, J, JM = self._kg, self._J, self.params.macro.rotor_inertia
-        phi = x[BETA] / kg
-        s, c = math.sin(phi), math.cos(phi)
-        c_w = s * self._mgl / (kg * J)
-        c_o = self._krn * c / JM
-        st = self.params.stops
+        s_phi = x[BETA] / self._kg
+        s, c = math.sin(s_phi), math.cos(s_phi)
+        c_w = s * self._gravity_accel
+        c_o = c * self._spring_accel
         if modes[0]:
-            stop = st.link_min if modes[0] < 0 else st.link_max
-            c_w += st.link_stiffness * stop / (kg * J)
+            c_w += self._link_stop_accel[modes[0]]
         if modes[1]:
-            stop = st.nut_min if modes[1] < 0 else st.nut_max
-            c_o += st.nut_stiffness * stop * self._lead / (self._kG * JM)
-        z = np.array((*x, v_m, v_M, c_w, c_o))
-        y = (mats.pred @ z).tolist()
+            c_o += self._nut_stop_accel[modes[1]]
+        y = (mats.pred @ np.array((*x, v_m, v_M, c_w, c_o))).tolist()
         n = self.n
         xp = [y[i] + s * y[i + n] for i in range(n)]
-        # residual accelerations at the predicted end point
-        phi_p = xp[BETA] / kg
-        a_p = self._lead * xp[THETA] / self._kG
-        lk = self.params.link
-        r_w = -(lk.spring_stiffness * lk.spring_radius * a_p - self._mgl) * (
+        # residual accelerations at the predicted end point (zero at the start point)
+        phi_p = xp[BETA] / self._kg
+        r_w = (self._gravity_accel - self._spring_on_link_accel * xp[THETA]) * (
             math.sin(phi_p) - s
-        ) / (kg * J)
-        r_o = self._krn * (math.cos(phi_p) - c) / JM
+        )
+        r_o = self._spring_accel * (math.cos(phi_p) - c)
         return [
-            xp[i] + (w0 + s * w1) * r_w + (o0 + s * o1) * r_o
-            for i, ((w0, w1), (o0, o1)) in enumerate(zip(mats.corr_w, mats.corr_o, strict=True))
+            xi + (w0 + s * w1) * r_w + (o0 + s * o1) * r_o
+            for xi, w0, w1, o0, o1 in zip(xp, *mats.corr, strict=True)
         ]
 
     def voltage_sensitivity(self, x: list[float], h: float, row: int, motor: int) -> float:
         """d x(t + h)[row] / d V_motor (0 = micro, 1 = macro) of a step from x, linear part."""
-        mats = self._matrices(h, *self._modes(x))
+        mats = self._matrices(h, *self.contact_modes(x))
         g0, g1 = mats.sens[motor][row]
         return g0 + math.sin(x[BETA] / self._kg) * g1

@@ -28,8 +28,11 @@ class LinkParams(Validated):
 
     def balance_point(self, payload_mass: float) -> float:
         """a* = m g l / (k r) [m]: the nut position at which the spring cancels gravity."""
-        return payload_mass * self.gravity * self.link_length / (
-            self.spring_stiffness * self.spring_radius
+        return (
+            payload_mass
+            * self.gravity
+            * self.link_length
+            / (self.spring_stiffness * self.spring_radius)
         )
 
 

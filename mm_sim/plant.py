@@ -17,7 +17,6 @@ booked and the sensors sampled. ROS-free; the node in ``plant_node.py`` wraps it
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass, field
 
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
@@ -26,7 +25,7 @@ from mm_sim.amplifier import HBridge
 from mm_sim.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
 from mm_sim.integrator import ExponentialIntegrator
 from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.sensors import MotorSensors
+from mm_sim.sensors import GaussianStream, MotorSensors
 
 LIMIT_ITERATIONS = 4
 LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
@@ -46,11 +45,14 @@ class RatingMonitor:
     elapsed: float = 0.0
 
     def book(self, speed: float, torque: float, h: float) -> None:
-        self.peak_speed = max(self.peak_speed, abs(speed))
-        self.peak_torque = max(self.peak_torque, abs(torque))
-        if abs(speed) > self.rated_speed:
+        speed, torque = abs(speed), abs(torque)
+        if speed > self.peak_speed:
+            self.peak_speed = speed
+        if torque > self.peak_torque:
+            self.peak_torque = torque
+        if speed > self.rated_speed:
             self.time_over_speed += h
-        if abs(torque) > self.rated_torque:
+        if torque > self.rated_torque:
             self.time_over_torque += h
         self.squared_torque_time += torque * torque * h
         self.elapsed += h
@@ -100,7 +102,7 @@ class JointPlant:
         if params.inductive:
             x += [0.0, 0.0]
         self._x = x
-        rng = random.Random(seed)
+        rng = GaussianStream(seed)
         cpt = tr.counts_per_turn
         self._micro_sensors = MotorSensors(params.micro, params.sensors, cpt, self.period, rng)
         self._macro_sensors = MotorSensors(params.macro, params.sensors, cpt, self.period, rng)
@@ -112,9 +114,10 @@ class JointPlant:
         )
         self._applied = (0.0, 0.0)
         self._commanded = (0.0, 0.0)
-        self._sample()
+        self._inductive = params.inductive
+        self._sample(*self._currents(self._x, 0.0, 0.0))
 
-    # --- inputs ------------------------------------------------------------------------------
+    # --- inputs ----------------------------------------------------------------------
     @property
     def payload_mass(self) -> float:
         return self._integrator.payload_mass
@@ -126,20 +129,19 @@ class JointPlant:
 
     def step(self, v_micro: float, v_macro: float) -> None:
         """Apply the two voltage commands [V] for one period, then take the next sample."""
-        h = self.period
-        x0 = self._x
-        v_m = self.micro_amplifier.command(float(v_micro))
-        v_M = self.macro_amplifier.command(float(v_macro))
-        clamped = (v_m, v_M)
-        lim_m = self.micro_amplifier.current_limit
-        lim_M = self.macro_amplifier.current_limit
-        p = self.params
-        if not p.inductive:  # the algebraic current jumps with V: bound it at the start too
-            v_m = _bound(v_m, p.micro.back_emf_constant * x0[BETA_RATE], p.micro.resistance * lim_m)
-            v_M = _bound(v_M, p.macro.back_emf_constant * x0[THETA_RATE], p.macro.resistance * lim_M)
+        h, x0 = self.period, self._x
+        micro_amp, macro_amp = self.micro_amplifier, self.macro_amplifier
+        v_m = micro_amp.command(v_micro)
+        v_M = macro_amp.command(v_macro)
+        clamped_m, clamped_M = v_m, v_M
+        lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
+        if not self._inductive:  # the algebraic current jumps with V: bound it at the start too
+            mi, ma = self.params.micro, self.params.macro
+            v_m = _bound(v_m, mi.back_emf_constant * x0[BETA_RATE], mi.resistance * lim_m)
+            v_M = _bound(v_M, ma.back_emf_constant * x0[THETA_RATE], ma.resistance * lim_M)
         x = self._integrator.step(x0, v_m, v_M, h)
+        i_m, i_M = self._currents(x, v_m, v_M)
         for _ in range(LIMIT_ITERATIONS):
-            i_m, i_M = self._currents(x, v_m, v_M)
             over_m = abs(i_m) > lim_m * (1.0 + LIMIT_RTOL)
             over_M = abs(i_M) > lim_M * (1.0 + LIMIT_RTOL)
             if not (over_m or over_M):
@@ -149,17 +151,17 @@ class JointPlant:
             if over_M:
                 v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
             x = self._integrator.step(x0, v_m, v_M, h)
+            i_m, i_M = self._currents(x, v_m, v_M)
         self._x = x
         self._applied = (v_m, v_M)
-        self._commanded = (float(v_micro), float(v_macro))
-        i_m, i_M = self._currents(x, v_m, v_M)
-        self.micro_amplifier.end_period(i_m, v_m != clamped[0])
-        self.macro_amplifier.end_period(i_M, v_M != clamped[1])
+        self._commanded = (v_micro, v_macro)
+        micro_amp.end_period(i_m, v_m != clamped_m)
+        macro_amp.end_period(i_M, v_M != clamped_M)
         self.step_index += 1
         self._book(x, i_m, i_M)
-        self._sample()
+        self._sample(i_m, i_M)
 
-    # --- outputs -----------------------------------------------------------------------------
+    # --- outputs ----------------------------------------------------------------------
     @property
     def time(self) -> float:
         return self.step_index * self.period
@@ -215,9 +217,9 @@ class JointPlant:
             macro_current_limit=self.macro_amplifier.current_limit,
         )
 
-    # --- internals ---------------------------------------------------------------------------
+    # --- internals ----------------------------------------------------------------------
     def _currents(self, x: list[float], v_m: float, v_M: float) -> tuple[float, float]:
-        if self.params.inductive:
+        if self._inductive:
             return x[MICRO_CURRENT], x[MACRO_CURRENT]
         mi, ma = self.params.micro, self.params.macro
         return (
@@ -225,12 +227,16 @@ class JointPlant:
             (v_M - ma.back_emf_constant * x[THETA_RATE]) / ma.resistance,
         )
 
-    def _limited_voltage(self, x0: list[float], motor: int, v: float, i: float, lim: float) -> float:
+    def _limited_voltage(
+        self, x0: list[float], motor: int, v: float, i: float, lim: float
+    ) -> float:
         """The voltage at which the current ends the period at +-lim (one Newton step)."""
         p, h = self.params, self.period
         m = p.micro if motor == 0 else p.macro
         if p.inductive:
-            gain = self._integrator.voltage_sensitivity(x0, h, (MICRO_CURRENT, MACRO_CURRENT)[motor], motor)
+            gain = self._integrator.voltage_sensitivity(
+                x0, h, (MICRO_CURRENT, MACRO_CURRENT)[motor], motor
+            )
         else:  # I = (V - k_b w) / R
             dw = self._integrator.voltage_sensitivity(x0, h, (BETA_RATE, THETA_RATE)[motor], motor)
             gain = (1.0 - m.back_emf_constant * dw) / m.resistance
@@ -244,17 +250,17 @@ class JointPlant:
         p, h, st = self.params, self.period, self.status
         st.micro.book(x[BETA_RATE], p.micro.torque_constant * i_m, h)
         st.macro.book(x[THETA_RATE], p.macro.torque_constant * i_M, h)
-        stops, c = p.stops, st.contacts
-        phi, a = self.link_angle, self.nut_position
-        c.link_contact = not stops.link_min <= phi <= stops.link_max
-        c.nut_contact = not stops.nut_min <= a <= stops.nut_max
-        c.link_contact_time += h if c.link_contact else 0.0
-        c.nut_contact_time += h if c.nut_contact else 0.0
+        c = st.contacts
+        link, nut = self._integrator.contact_modes(x)
+        c.link_contact, c.nut_contact = link != 0, nut != 0
+        if link:
+            c.link_contact_time += h
+        if nut:
+            c.nut_contact_time += h
 
-    def _sample(self) -> None:
+    def _sample(self, i_m: float, i_M: float) -> None:
         x = self._x
         v_m, v_M = self._applied
-        i_m, i_M = self._currents(x, v_m, v_M)
         ms, Ms = self._micro_sensors, self._macro_sensors
         self._feedback = MotorFeedback(
             stamp_ns=self.stamp_ns,

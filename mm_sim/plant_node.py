@@ -127,11 +127,15 @@ class PlantNode(Node):
             else None
         )
         self.create_subscription(
-            Float64, topics.MICRO_VOLTAGE_COMMAND, self._on_micro,
+            Float64,
+            topics.MICRO_VOLTAGE_COMMAND,
+            self._on_micro,
             qos_for(topics.MICRO_VOLTAGE_COMMAND),
         )
         self.create_subscription(
-            Float64, topics.MACRO_VOLTAGE_COMMAND, self._on_macro,
+            Float64,
+            topics.MACRO_VOLTAGE_COMMAND,
+            self._on_macro,
             qos_for(topics.MACRO_VOLTAGE_COMMAND),
         )
         # Reused message objects: no allocation on the hot path.
@@ -166,7 +170,7 @@ class PlantNode(Node):
             f"phi0={math.degrees(initial.link_angle):.1f} deg, a0={initial.nut_position} m"
         )
 
-    # --- parameters --------------------------------------------------------------------------
+    # --- parameters ----------------------------------------------------------------------
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         for change in changes:
             if change.name not in RUNTIME_SETTABLE:
@@ -179,10 +183,12 @@ class PlantNode(Node):
                 return SetParametersResult(successful=False, reason=str(err))
         for change in changes:  # all valid: apply
             self.plant.set_payload_mass(float(change.value))
-            self.get_logger().info(f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s")
+            self.get_logger().info(
+                f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s"
+            )
         return SetParametersResult(successful=True)
 
-    # --- commands ----------------------------------------------------------------------------
+    # --- commands ----------------------------------------------------------------------
     def _on_micro(self, msg: Float64) -> None:
         self._on_command(0, msg.data)
 
@@ -198,13 +204,17 @@ class PlantNode(Node):
             return
         if motor == 0:
             if self._micro is not None:
-                self.get_logger().warning("two micro commands for one sample: is a second "
-                                       "controller publishing?", throttle_duration_sec=5.0)
+                self.get_logger().warning(
+                    "two micro commands for one sample: is a second controller publishing?",
+                    throttle_duration_sec=5.0,
+                )
             self._micro = volts
         else:
             if self._macro is not None:
-                self.get_logger().warning("two macro commands for one sample: is a second "
-                                       "controller publishing?", throttle_duration_sec=5.0)
+                self.get_logger().warning(
+                    "two macro commands for one sample: is a second controller publishing?",
+                    throttle_duration_sec=5.0,
+                )
             self._macro = volts
         if self._micro is not None and self._macro is not None:
             v_m, v_M = self._micro, self._macro
@@ -213,7 +223,7 @@ class PlantNode(Node):
             if not self.finished:
                 self._publish_sample()
 
-    # --- lockstep ----------------------------------------------------------------------------
+    # --- lockstep ----------------------------------------------------------------------
     def _peers_missing(self) -> list[str]:
         missing = []
         if self._feedback_pub.get_subscription_count() == 0:
@@ -262,7 +272,7 @@ class PlantNode(Node):
             self.resends_for_sample += 1
             self._publish_sample(resend=True)
 
-    # --- realtime ----------------------------------------------------------------------------
+    # --- realtime ----------------------------------------------------------------------
     def _realtime_tick(self) -> None:
         now = time.monotonic()
         stale = [now - t > self._watchdog_timeout for t in self._last_command_wall]
@@ -284,7 +294,7 @@ class PlantNode(Node):
         if not self.finished:
             self._publish_sample()
 
-    # --- shared ------------------------------------------------------------------------------
+    # --- shared ----------------------------------------------------------------------
     def _advance(self, v_m: float, v_M: float) -> None:
         self.plant.step(v_m, v_M)
         if self.duration and self.plant.time >= self.duration - 0.5 * self.params.control_period:
@@ -327,45 +337,73 @@ class PlantNode(Node):
             level = DiagnosticStatus.OK
             if s.current_limit < amp.params.surge_current or s.invalid_commands:
                 level = DiagnosticStatus.WARN
-            arr.status.append(_status(
-                f"mm_plant: {label} amplifier", level, "current limit / clamp / invalid",
-                current_limit_A=s.current_limit, surge_budget_s=s.surge_budget,
-                current_limited_periods=s.current_limited_periods,
-                clamped_commands=s.clamped_commands, invalid_commands=s.invalid_commands,
-                longest_run_above_continuous_s=s.longest_run_above_continuous,
-            ))
+            arr.status.append(
+                _status(
+                    f"mm_plant: {label} amplifier",
+                    level,
+                    "current limit / clamp / invalid",
+                    current_limit_A=s.current_limit,
+                    surge_budget_s=s.surge_budget,
+                    current_limited_periods=s.current_limited_periods,
+                    clamped_commands=s.clamped_commands,
+                    invalid_commands=s.invalid_commands,
+                    longest_run_above_continuous_s=s.longest_run_above_continuous,
+                )
+            )
             over = rating.time_over_speed > 0 or rating.time_over_torque > 0
-            arr.status.append(_status(
-                f"mm_plant: {label} motor ratings",
-                DiagnosticStatus.WARN if over else DiagnosticStatus.OK,
-                "rated speed / continuous torque exceeded" if over else "within ratings",
-                peak_speed_rad_s=rating.peak_speed, rated_speed_rad_s=rating.rated_speed,
-                time_over_speed_s=rating.time_over_speed, peak_torque_Nm=rating.peak_torque,
-                rms_torque_Nm=rating.rms_torque, rated_torque_Nm=rating.rated_torque,
-                time_over_torque_s=rating.time_over_torque,
-            ))
+            arr.status.append(
+                _status(
+                    f"mm_plant: {label} motor ratings",
+                    DiagnosticStatus.WARN if over else DiagnosticStatus.OK,
+                    "rated speed / continuous torque exceeded" if over else "within ratings",
+                    peak_speed_rad_s=rating.peak_speed,
+                    rated_speed_rad_s=rating.rated_speed,
+                    time_over_speed_s=rating.time_over_speed,
+                    peak_torque_Nm=rating.peak_torque,
+                    rms_torque_Nm=rating.rms_torque,
+                    rated_torque_Nm=rating.rated_torque,
+                    time_over_torque_s=rating.time_over_torque,
+                )
+            )
         c = status.contacts
-        arr.status.append(_status(
-            "mm_plant: hard stops",
-            DiagnosticStatus.WARN if (c.link_contact or c.nut_contact) else DiagnosticStatus.OK,
-            "in contact" if (c.link_contact or c.nut_contact) else "free",
-            link_contact=c.link_contact, nut_contact=c.nut_contact,
-            link_contact_time_s=c.link_contact_time, nut_contact_time_s=c.nut_contact_time,
-        ))
-        arr.status.append(_status(
-            "mm_plant: timing", DiagnosticStatus.OK, self.mode,
-            resends=self.resends, late_micro_commands=self.late_commands[0],
-            late_macro_commands=self.late_commands[1], watchdog_trips=self.watchdog_trips,
-            watchdog_active=self._watchdog_active,
-        ))
+        arr.status.append(
+            _status(
+                "mm_plant: hard stops",
+                DiagnosticStatus.WARN
+                if (c.link_contact or c.nut_contact)
+                else DiagnosticStatus.OK,
+                "in contact" if (c.link_contact or c.nut_contact) else "free",
+                link_contact=c.link_contact,
+                nut_contact=c.nut_contact,
+                link_contact_time_s=c.link_contact_time,
+                nut_contact_time_s=c.nut_contact_time,
+            )
+        )
+        arr.status.append(
+            _status(
+                "mm_plant: timing",
+                DiagnosticStatus.OK,
+                self.mode,
+                resends=self.resends,
+                late_micro_commands=self.late_commands[0],
+                late_macro_commands=self.late_commands[1],
+                watchdog_trips=self.watchdog_trips,
+                watchdog_active=self._watchdog_active,
+            )
+        )
         self._diag_pub.publish(arr)
 
 
 def _status(name: str, level: bytes, message: str, **values: Any) -> DiagnosticStatus:
     return DiagnosticStatus(
-        level=level, name=name, message=message, hardware_id="mm_arm",
-        values=[KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
-                for k, v in values.items()],
+        level=level,
+        name=name,
+        message=message,
+        hardware_id="mm_arm",
+        values=[
+            KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+            for k, v in values.items()
+        ],
     )
 
 

@@ -82,19 +82,23 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init()
     balance = args.payload * 9.8 * 0.4 / (568.0 * 0.075)
-    plant = PlantNode(parameter_overrides=[
-        Parameter("duration", value=args.duration),
-        Parameter("payload_mass", value=args.payload),
-        Parameter("electrical_model", value=args.model),
-        Parameter("initial_link_angle", value=math.radians(args.angle)),
-        Parameter("initial_nut_position", value=balance),
-    ])
+    plant = PlantNode(
+        parameter_overrides=[
+            Parameter("duration", value=args.duration),
+            Parameter("payload_mass", value=args.payload),
+            Parameter("electrical_model", value=args.model),
+            Parameter("initial_link_angle", value=math.radians(args.angle)),
+            Parameter("initial_nut_position", value=balance),
+        ]
+    )
     commander = ScriptedCommander(demo_profile)
     executor = SingleThreadedExecutor()
     executor.add_node(plant)
     executor.add_node(commander)
-    print(f"{'t [s]':>7} {'phi [deg]':>10} {'a [m]':>8} {'V_m':>6} {'V_M':>6} {'I_m [A]':>8} "
-          f"{'I_M [A]':>8}")
+    print(
+        f"{'t [s]':>7} {'phi [deg]':>10} {'a [m]':>8} {'V_m':>6} {'V_M':>6} {'I_m [A]':>8} "
+        f"{'I_M [A]':>8}"
+    )
     printed = -1
     try:
         while rclpy.ok() and not plant.finished:
@@ -103,10 +107,12 @@ def main(argv: list[str] | None = None) -> int:
                 printed += 1
                 g = commander.truth[printed]
                 if printed % 100 == 0:
-                    print(f"{g.stamp_ns * 1e-9:7.3f} {math.degrees(g.link_angle):10.3f} "
-                          f"{g.nut_position:8.4f} {g.micro_voltage_applied:6.2f} "
-                          f"{g.macro_voltage_applied:6.2f} {g.micro_current:8.4f} "
-                          f"{g.macro_current:8.4f}")
+                    print(
+                        f"{g.stamp_ns * 1e-9:7.3f} {math.degrees(g.link_angle):10.3f} "
+                        f"{g.nut_position:8.4f} {g.micro_voltage_applied:6.2f} "
+                        f"{g.macro_voltage_applied:6.2f} {g.micro_current:8.4f} "
+                        f"{g.macro_current:8.4f}"
+                    )
     except KeyboardInterrupt:
         pass
     finally:

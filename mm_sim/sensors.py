@@ -2,7 +2,7 @@
 
     counts     = floor(q cpt / 2 pi)                      q = beta or theta, from mechanical zero
     v_emf      = (V_applied - R I) / k_b + n_v,           n_v ~ N(0, sigma_emf / k_b)
-    velocity  <- velocity + (1 - e^{-T/tau}) (v_emf - velocity)   (first-order filter, tau = 0: none)
+    velocity  <- velocity + (1 - e^{-T/tau}) (v_emf - velocity)    (tau = 0: no filter)
     current    = I + n_i,                                  n_i ~ N(0, sigma_i)
 
 In the inductive model (V - R I)/k_b = q' + L I'/k_b: the amplifier sees the inductive voltage
@@ -13,9 +13,29 @@ order, so the same seed gives the same stream.
 from __future__ import annotations
 
 import math
-import random
+
+import numpy as np
 
 from mm_sim.params import MotorParams, SensorParams
+
+NOISE_BLOCK = 4096
+
+
+class GaussianStream:
+    """Standard normal numbers from one seeded generator, drawn in blocks (fast, reproducible)."""
+
+    def __init__(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._block: list[float] = []
+        self._next = 0
+
+    def draw(self) -> float:
+        if self._next >= len(self._block):
+            self._block = self._rng.standard_normal(NOISE_BLOCK).tolist()
+            self._next = 0
+        value = self._block[self._next]
+        self._next += 1
+        return value
 
 
 class MotorSensors:
@@ -27,7 +47,7 @@ class MotorSensors:
         sensors: SensorParams,
         counts_per_turn: int,
         period: float,
-        rng: random.Random,
+        rng: GaussianStream,
     ) -> None:
         self._scale = counts_per_turn / (2.0 * math.pi)
         self._R = motor.resistance
@@ -36,7 +56,7 @@ class MotorSensors:
         self._sigma_i = sensors.current_noise_std
         tau = sensors.velocity_filter_time_constant
         self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-period / tau)
-        self._rng = rng
+        self._noise = rng.draw
         self._velocity: float | None = None
 
     def counts(self, motor_angle: float) -> int:
@@ -46,7 +66,7 @@ class MotorSensors:
         """Filtered back-EMF velocity [rad/s] for this sample."""
         v = (v_applied - self._R * current) / self._kb
         if self._sigma_v > 0.0:
-            v += self._rng.gauss(0.0, self._sigma_v)
+            v += self._sigma_v * self._noise()
         if self._velocity is None:  # the filter starts at the first measurement
             self._velocity = v
         else:
@@ -55,5 +75,5 @@ class MotorSensors:
 
     def current(self, current: float) -> float:
         if self._sigma_i > 0.0:
-            return current + self._rng.gauss(0.0, self._sigma_i)
+            return current + self._sigma_i * self._noise()
         return current

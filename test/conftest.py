@@ -25,4 +25,3 @@ def ros() -> Iterator[None]:
 def namespace(request: pytest.FixtureRequest) -> str:
     """A namespace per test, so one test's topics never reach another's nodes."""
     return "/t_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:60]
-

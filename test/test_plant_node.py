@@ -15,8 +15,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
 from ros_helpers import spin_until  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
 
 from mm_msgs_py.node_runtime import PeerTimeoutError  # noqa: E402
 from mm_msgs_py.validation import ParameterError  # noqa: E402

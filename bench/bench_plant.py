@@ -1,0 +1,224 @@
+"""Plant benchmark: model speed and accuracy, lockstep node speed, and the rclpy floor.
+
+    python bench/bench_plant.py [--sim-seconds 5] [--node-seconds 3]
+
+Prints, in one run:
+  1. the ROS-free model (JointPlant.step: integrator + amplifiers + sensors) in simulated
+     seconds per wall second, for both electrical models, next to its accuracy against a
+     Radau (rtol 1e-10) reference of the same equations and inputs;
+  2. the lockstep plant node with a trivial in-process answering node (one executor);
+  3. the floor rclpy itself sets: a bare in-process ping-pong of one JointState and two
+     Float64 per tick with no physics, on the same kind of executor;
+and the ratios against the targets (model >= 100x real time; node <= 2x the floor per tick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+
+from scipy.integrate import solve_ivp
+
+from mm_sim.dynamics import JointModel
+from mm_sim.integrator import ExponentialIntegrator
+from mm_sim.params import InitialConditions, PlantParams
+from mm_sim.plant import JointPlant
+
+
+def profile(k: int) -> tuple[float, float]:
+    """A deterministic busy voltage sequence: slow levels plus per-period dither."""
+    t = k * 1e-3
+    return 6.0 * math.sin(2.1 * t) + 0.5 * math.sin(37.0 * k), 2.0 * math.sin(3.3 * t) + 0.3 * (
+        (k * 7919) % 13 / 6.0 - 1.0
+    )
+
+
+def model_speed(model: str, sim_seconds: float) -> float:
+    plant = JointPlant(PlantParams(electrical_model=model), InitialConditions(), seed=1)
+    n = round(sim_seconds / plant.period)
+    inputs = [profile(k) for k in range(n)]
+    start = time.perf_counter()
+    for v_m, v_M in inputs:
+        plant.step(v_m, v_M)
+        plant.feedback  # noqa: B018 - what the node reads each period
+    return sim_seconds / (time.perf_counter() - start)
+
+
+def model_accuracy(model: str, periods: int) -> tuple[float, float]:
+    """Max |phi| and |a| error of the integrator vs Radau over ``periods`` periods."""
+    params = PlantParams(electrical_model=model)
+    mass, h, tr = 2.0, params.control_period, params.transmission
+    x0 = [tr.micro_motor_angle(math.pi / 2), 0.0, tr.macro_motor_angle(0.15), 0.0]
+    x0 += [0.0, 0.0] if params.inductive else []
+    integ, ref = ExponentialIntegrator(params, mass), JointModel.from_params(params, mass)
+    x, xr = list(x0), np.array(x0)
+    err_phi = err_a = 0.0
+    for k in range(periods):
+        u = profile(k)
+        x = integ.step(x, u[0], u[1], h)
+        sol = solve_ivp(
+            ref.derivatives, (0.0, h), xr, method="Radau", rtol=1e-10, atol=1e-9, args=(u,)
+        )
+        xr = sol.y[:, -1]
+        err_phi = max(err_phi, abs(x[0] - xr[0]) / tr.micro_gear_ratio)
+        err_a = max(err_a, abs(tr.nut_position(x[2] - xr[2])))
+    return err_phi, err_a
+
+
+def node_tick_seconds(seconds: float) -> tuple[float, float]:
+    """Wall seconds per lockstep tick of plant node + trivial answering node; and the RTF."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from mm_sim.plant_node import PlantNode
+    from mm_sim.scripted_demo import ScriptedCommander
+
+    plant = PlantNode(
+        namespace="/bench_node", parameter_overrides=[Parameter("duration", value=seconds)]
+    )
+    commander = ScriptedCommander(lambda t: (1.0, 0.5), namespace="/bench_node")
+    ex = SingleThreadedExecutor()
+    ex.add_node(plant)
+    ex.add_node(commander)
+    while not plant.started:
+        ex.spin_once(timeout_sec=0.01)
+    start = time.perf_counter()
+    k0 = plant.plant.step_index
+    while not plant.finished:
+        ex.spin_once(timeout_sec=0.1)
+    wall = time.perf_counter() - start
+    ticks = plant.plant.step_index - k0
+    for node in (plant, commander):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+    rclpy.spin_once  # noqa: B018
+    return wall / ticks, seconds / wall
+
+
+def ping_pong_tick_seconds(ticks: int) -> float:
+    """Wall seconds per tick of a bare JointState -> 2 x Float64 ping-pong, no physics."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from mm_msgs_py import topics
+    from mm_msgs_py.qos import qos_for
+
+    class Pinger(Node):
+        def __init__(self) -> None:
+            super().__init__("pinger", namespace="/bench_pp")
+            self.pub = self.create_publisher(
+                JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+            )
+            self.got = [False, False]
+            self.count = 0
+            self.msg = JointState(
+                name=["micro_motor", "macro_motor"],
+                position=[0.0, 0.0],
+                velocity=[0.0, 0.0],
+                effort=[0.0, 0.0],
+            )
+            for i, topic in enumerate(
+                (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND)
+            ):
+                self.create_subscription(Float64, topic, lambda m, i=i: self.on(i), qos_for(topic))
+
+        def ping(self) -> None:
+            self.msg.header.stamp.nanosec = self.count % 1_000_000_000
+            self.pub.publish(self.msg)
+
+        def on(self, i: int) -> None:
+            self.got[i] = True
+            if all(self.got):
+                self.got = [False, False]
+                self.count += 1
+                self.ping()
+
+    class Ponger(Node):
+        def __init__(self) -> None:
+            super().__init__("ponger", namespace="/bench_pp")
+            self.pubs = [
+                self.create_publisher(Float64, t, qos_for(t))
+                for t in (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND)
+            ]
+            self.create_subscription(
+                JointState, topics.MOTOR_FEEDBACK, self.on, qos_for(topics.MOTOR_FEEDBACK)
+            )
+
+        def on(self, msg: JointState) -> None:
+            for p in self.pubs:
+                p.publish(Float64(data=1.0))
+
+    pinger, ponger = Pinger(), Ponger()
+    ex = SingleThreadedExecutor()
+    ex.add_node(pinger)
+    ex.add_node(ponger)
+    while (
+        pinger.pub.get_subscription_count() == 0
+        or pinger.count_publishers("/bench_pp/" + topics.MACRO_VOLTAGE_COMMAND) == 0
+    ):
+        ex.spin_once(timeout_sec=0.01)
+    time.sleep(0.5)  # let discovery settle both ways
+    pinger.ping()
+    while pinger.count < 100:  # warm up
+        ex.spin_once(timeout_sec=0.1)
+    start, c0 = time.perf_counter(), pinger.count
+    while pinger.count < c0 + ticks:
+        ex.spin_once(timeout_sec=0.1)
+    wall = time.perf_counter() - start
+    for node in (pinger, ponger):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+    return wall / ticks
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description="mm_arm plant benchmark")
+    ap.add_argument("--sim-seconds", type=float, default=5.0)
+    ap.add_argument("--node-seconds", type=float, default=3.0)
+    ap.add_argument("--accuracy-periods", type=int, default=300)
+    args = ap.parse_args()
+
+    print("== model (JointPlant.step, ROS-free) ==")
+    for model in ("inductive", "quasi_static"):
+        rtf = model_speed(model, args.sim_seconds)
+        e_phi, e_a = model_accuracy(model, args.accuracy_periods)
+        print(
+            f"{model:13s} {rtf:8.1f} x real time ({1e6 * 1e-3 / rtf:6.2f} us/period)  "
+            f"target >= 100x: {'ok' if rtf >= 100 else 'MISS'};  accuracy vs Radau over "
+            f"{args.accuracy_periods} periods: |phi| {e_phi:.1e} rad, |a| {e_a:.1e} m"
+        )
+
+    import rclpy
+
+    rclpy.init()
+    try:
+        floor = ping_pong_tick_seconds(round(args.node_seconds * 1000))
+        node_tick, node_rtf = node_tick_seconds(args.node_seconds)
+    finally:
+        rclpy.try_shutdown()
+    print("== lockstep node vs rclpy floor (SingleThreadedExecutor, one process) ==")
+    print(
+        f"ping-pong floor   {floor * 1e6:8.1f} us/tick ({1e-3 / floor:6.1f} x real time at 1 kHz)"
+    )
+    print(f"plant node        {node_tick * 1e6:8.1f} us/tick ({node_rtf:6.1f} x real time)")
+    ratio = node_tick / floor
+    print(f"node / floor      {ratio:8.2f}   target <= 2: {'ok' if ratio <= 2 else 'MISS'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
