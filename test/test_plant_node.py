@@ -174,3 +174,15 @@ def test_plant_process_exits_cleanly_on_signal_within_two_seconds(sig):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_plant_process_with_a_bad_parameter_exits_2_naming_it():
+    proc = subprocess.run(
+        [sys.executable, "-m", "mm_sim.plant_node", "--ros-args", "-p", "payload_mass:=9.0"],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert proc.returncode == 2
+    assert "payload_mass = 9.0 kg is outside the valid range [0.0, 5.0]" in proc.stderr
