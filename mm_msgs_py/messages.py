@@ -24,6 +24,7 @@ The ROS message packages are imported lazily, so the dataclasses work without RO
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
@@ -192,4 +193,103 @@ class GroundTruth(NamedTuple):
             macro_voltage_command=v[6],
             micro_current_limit=e[5],
             macro_current_limit=e[6],
+        )
+
+
+def _duration_to_s(d: Any) -> float:
+    return int(d.sec) + int(d.nanosec) * 1e-9
+
+
+def _s_to_duration(seconds: float, d: Any) -> Any:
+    ns = round(seconds * 1e9)
+    d.sec, d.nanosec = divmod(ns, 1_000_000_000)
+    return d
+
+
+@dataclass(frozen=True)
+class GoalPoint:
+    """One point of a ``goal``: link angle [rad] at time_from_start [s] after receipt."""
+
+    position: float
+    time_from_start: float
+    velocity: float | None = None  # rad/s; None = the planner's default
+
+
+def goal_points_from_msg(msg: Any) -> list[GoalPoint]:
+    """The points of a ``goal`` JointTrajectory (joint ``link``); MessageFormatError if malformed.
+
+    Velocities are optional per point (an empty ``velocities`` list means "planner default").
+    """
+    names = list(msg.joint_names)
+    if LINK_JOINT not in names:
+        raise MessageFormatError(f"goal joint_names {names} do not include {LINK_JOINT!r}")
+    j = names.index(LINK_JOINT)
+    points = []
+    for i, p in enumerate(msg.points):
+        if len(p.positions) <= j:
+            raise MessageFormatError(f"goal point {i} has no position for {LINK_JOINT!r}")
+        velocity = float(p.velocities[j]) if len(p.velocities) > j else None
+        points.append(
+            GoalPoint(float(p.positions[j]), _duration_to_s(p.time_from_start), velocity)
+        )
+    if not points:
+        raise MessageFormatError("goal has no points")
+    return points
+
+
+def goal_msg(points: list[GoalPoint]) -> Any:
+    """A ``goal`` JointTrajectory for the planner (what a user or a scenario sends)."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory(joint_names=[LINK_JOINT])
+    for gp in points:
+        p = JointTrajectoryPoint(positions=[float(gp.position)])
+        if gp.velocity is not None:
+            p.velocities = [float(gp.velocity)]
+        _s_to_duration(gp.time_from_start, p.time_from_start)
+        msg.points.append(p)
+    return msg
+
+
+@dataclass(frozen=True)
+class TrajectoryKnots:
+    """The ``trajectory`` topic: a plan as knots of cubic Hermite segments (joint ``link``).
+
+    header.stamp = the plan's start on the plant's clock; knot i is at start + times[i].
+    """
+
+    start_ns: int
+    times: tuple[float, ...]  # s from the start
+    positions: tuple[float, ...]  # rad
+    velocities: tuple[float, ...]  # rad/s
+    accelerations: tuple[float, ...]  # rad/s^2
+
+    def to_msg(self) -> Any:
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        msg = JointTrajectory(joint_names=[LINK_JOINT])
+        ns_to_stamp(self.start_ns, msg.header.stamp)
+        for t, p, v, a in zip(
+            self.times, self.positions, self.velocities, self.accelerations, strict=True
+        ):
+            point = JointTrajectoryPoint(positions=[p], velocities=[v], accelerations=[a])
+            _s_to_duration(t, point.time_from_start)
+            msg.points.append(point)
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Any) -> TrajectoryKnots:
+        if list(msg.joint_names) != [LINK_JOINT]:
+            raise MessageFormatError(f"trajectory joint_names {list(msg.joint_names)} != ['link']")
+        pts = list(msg.points)
+        if not pts or any(len(p.positions) != 1 or len(p.velocities) != 1 for p in pts):
+            raise MessageFormatError("trajectory points need one position and one velocity each")
+        return cls(
+            start_ns=stamp_to_ns(msg.header.stamp),
+            times=tuple(_duration_to_s(p.time_from_start) for p in pts),
+            positions=tuple(float(p.positions[0]) for p in pts),
+            velocities=tuple(float(p.velocities[0]) for p in pts),
+            accelerations=tuple(
+                float(p.accelerations[0]) if p.accelerations else 0.0 for p in pts
+            ),
         )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,17 +39,17 @@ def quantity(
 
 def check_value(name: str, value: Any, spec: Spec) -> None:
     """Raise ParameterError unless ``value`` is a real number inside ``spec``'s range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    valid = f"[{spec.low}, {spec.high}] {spec.unit}"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(
-            f"{name} must be a number [{spec.unit}], got {type(value).__name__} {value!r}"
+            f"{name} must be a number in the valid range {valid}, "
+            f"got {type(value).__name__} {value!r}"
         )
-    if spec.integer and int(value) != value:
-        raise ParameterError(f"{name} = {value!r} must be a whole number")
+    # range (and finiteness) before the whole-number test: int() of NaN / inf would raise
     if not math.isfinite(value) or not (spec.low <= value <= spec.high):
-        raise ParameterError(
-            f"{name} = {value!r} {spec.unit} is outside the valid range "
-            f"[{spec.low}, {spec.high}] {spec.unit}"
-        )
+        raise ParameterError(f"{name} = {value!r} {spec.unit} is outside the valid range {valid}")
+    if spec.integer and int(value) != value:
+        raise ParameterError(f"{name} = {value!r} must be a whole number in the range {valid}")
 
 
 class Validated:

@@ -15,6 +15,10 @@ from dataclasses import dataclass
 
 from mm_sim.params import AmplifierParams
 
+# A current this close to the continuous limit counts as at it (not above): the plant's
+# limiter ends a limited period at the limit only to this slack (plant.LIMIT_RTOL).
+AT_LIMIT_RTOL = 1e-9
+
 
 @dataclass
 class AmplifierStatus:
@@ -63,7 +67,7 @@ class HBridge:
         p, s, h = self.params, self.status, self.period
         if limited:
             s.current_limited_periods += 1
-        if abs(current) > p.continuous_current:
+        if abs(current) > p.continuous_current * (1.0 + AT_LIMIT_RTOL):
             s.surge_budget = max(0.0, s.surge_budget - h)
             s.time_above_continuous += h
             s.longest_run_above_continuous = max(

@@ -154,7 +154,7 @@ class JointPlant:
             i_m, i_M = self._currents(x, v_m, v_M)
         self._x = x
         self._applied = (v_m, v_M)
-        self._commanded = (v_micro, v_macro)
+        self._commanded = (float(v_micro), float(v_macro))
         micro_amp.end_period(i_m, v_m != clamped_m)
         macro_amp.end_period(i_M, v_M != clamped_M)
         self.step_index += 1

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from mm_msgs_py.units import TWO_PI
 from mm_sim.params import MotorParams, SensorParams
 
 NOISE_BLOCK = 4096
@@ -49,7 +50,7 @@ class MotorSensors:
         period: float,
         rng: GaussianStream,
     ) -> None:
-        self._scale = counts_per_turn / (2.0 * math.pi)
+        self._cpt = counts_per_turn
         self._R = motor.resistance
         self._kb = motor.back_emf_constant
         self._sigma_v = sensors.back_emf_noise_std / motor.back_emf_constant
@@ -60,7 +61,8 @@ class MotorSensors:
         self._velocity: float | None = None
 
     def counts(self, motor_angle: float) -> int:
-        return math.floor(motor_angle * self._scale)
+        # the arithmetic of Transmission.counts, so plant and contract agree on count edges
+        return math.floor(motor_angle * self._cpt / TWO_PI)
 
     def velocity(self, v_applied: float, current: float) -> float:
         """Filtered back-EMF velocity [rad/s] for this sample."""

@@ -1,0 +1,249 @@
+"""``mm_recorder``: records the graph's topics to a rosbag2 bag with MCAP storage.
+
+    python -m mm_msgs_py.recorder_node --ros-args -r __ns:=/joint4 -p output:=results/run1
+    mm_recorder --ros-args -p use_sim_time:=true -p topic_regex:='.*feedback|/clock'
+
+What is recorded. By default every topic of the graph (``mm_msgs_py.topics.TOPIC_TYPES``:
+relative names, resolved in the node's namespace, ``/clock`` absolute). ``topics`` (string
+array; relative or absolute names) and/or ``topic_regex`` (``re.search`` on the resolved name,
+matched against the graph's topics and against every topic discovered at run time) replace
+that default; given both, the union is recorded. A topic outside the contract is subscribed
+when it is discovered, with its discovered type; its definition comes from the rosbags Kilted
+typestore (a type it does not know is skipped with a warning).
+
+How. Subscriptions are ``raw=True``: the CDR bytes are stored exactly as received. Their QoS is
+the contract's (``mm_msgs_py.qos.qos_for``: reliable everywhere, ``trajectory`` transient local)
+with the history depth raised to ``queue_depth`` (default 1000 = 1 s of a 1 kHz topic); a topic
+outside the contract gets reliable / transient local only when all its publishers offer it.
+Each topic enters the bag with its first message, with the QoS profiles its publishers offer
+at that moment (``offered_qos_profiles``); a subscribed topic that never carried a message is
+added at close, with the profiles last discovered. Log time = receive time on the node's clock
+(``use_sim_time:=true`` in lockstep: sim time, from ``/clock``).
+
+Chunks are written every ``chunk_period`` wall seconds (0.5) or ``chunk_bytes`` (256 KiB),
+whichever is first (see ``mm_msgs_py.recorder``): a ``kill -9`` loses at most ~0.5 s; repair
+with ``python -m mm_msgs_py.bag_repair BAG``. SIGINT/SIGTERM close the bag normally
+(``destroy_node`` closes it). ``received`` / ``written`` hold per-topic counts; they are logged
+at close.
+
+Parameters: ``output`` (bag directory, must not exist; default
+``results/recording_YYYYmmdd_HHMMSS``), ``topics``, ``topic_regex``, ``queue_depth``,
+``chunk_bytes``, ``chunk_period`` [s wall], ``discovery_period`` [s wall], ``use_sim_time``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mm_msgs_py import topics
+from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.qos import qos_for
+from mm_msgs_py.recorder import (
+    DEFAULT_CHUNK_BYTES,
+    DEFAULT_CHUNK_PERIOD,
+    BagWriter,
+    kilted_typestore,
+    qos_from_rclpy,
+)
+from mm_msgs_py.validation import ParameterError
+
+DEFAULT_QUEUE_DEPTH = 1000
+DEFAULT_RESULTS_DIR = "results"
+
+
+def default_output(now: float | None = None) -> str:
+    """``results/recording_YYYYmmdd_HHMMSS`` (local time) under the working directory."""
+    stamp = time.strftime("%Y%m%d_%H%M%S", time.localtime(now))
+    return str(Path(DEFAULT_RESULTS_DIR) / f"recording_{stamp}")
+
+
+class RecorderNode(Node):
+    """The recorder node (see the module docstring)."""
+
+    def __init__(self, name: str = "mm_recorder", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        p = self._declare
+        output = p("output", "", "bag directory (must not exist); '' = results/recording_<time>")
+        listed = p("topics", Parameter.Type.STRING_ARRAY, "topics to record; [] = the graph's")
+        regex = p("topic_regex", "", "record topics whose resolved name matches (re.search)")
+        self.queue_depth = p("queue_depth", DEFAULT_QUEUE_DEPTH, "subscription history depth")
+        chunk_bytes = p("chunk_bytes", DEFAULT_CHUNK_BYTES, "MCAP chunk size [bytes]")
+        chunk_period = p("chunk_period", DEFAULT_CHUNK_PERIOD, "write a chunk at least every [s]")
+        discovery = p("discovery_period", 1.0, "look for new topics every [s wall]")
+        if not isinstance(self.queue_depth, int) or self.queue_depth < 1:
+            raise ParameterError(f"queue_depth = {self.queue_depth!r} must be an integer >= 1")
+        if not isinstance(chunk_bytes, int) or chunk_bytes < 1:
+            raise ParameterError(f"chunk_bytes = {chunk_bytes!r} must be an integer >= 1")
+        for pname, value in (("chunk_period", chunk_period), ("discovery_period", discovery)):
+            if not isinstance(value, (int, float)) or not value > 0:
+                raise ParameterError(f"{pname} = {value!r} s must be a number > 0")
+        try:
+            self._regex = re.compile(regex) if regex else None
+        except re.error as err:
+            raise ParameterError(f"topic_regex = {regex!r} is not a valid regex: {err}") from None
+
+        # Resolved graph topics -> type; the explicit list, resolved.
+        self._graph = {self.resolve_topic_name(t): (t, ty) for t, ty in topics.TOPIC_TYPES.items()}
+        self._listed = {self.resolve_topic_name(t) for t in (listed or [])}
+        self._select_all_graph = not self._listed and self._regex is None
+
+        self.output = Path(output or default_output())
+        if self.output.exists():
+            raise ParameterError(f"output = {str(self.output)!r} exists already; give a new path")
+        self.bag = BagWriter(self.output, chunk_bytes=chunk_bytes, chunk_period=chunk_period)
+        self.received: dict[str, int] = {}
+        self._types: dict[str, str] = {}
+        self._offered: dict[str, list[Any]] = {}
+        self._unknown_types: set[str] = set()
+        self._recorded_subs: dict[str, Any] = {}
+        self._closed = False
+        self.finished = False  # run_node spins until shutdown
+
+        for resolved in sorted(self._graph):
+            if self._wanted(resolved):
+                self._subscribe(resolved, self._graph[resolved][1])
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._flush_timer = self.create_timer(chunk_period / 2, self._on_flush_timer, clock=wall)
+        self._discovery_timer = self.create_timer(discovery, self._discover, clock=wall)
+        self.get_logger().info(
+            f"mm_recorder: writing {self.bag.mcap_path}; topics: "
+            + (", ".join(sorted(self._recorded_subs)) or "(waiting for matching topics)")
+            + (f"; regex {regex!r}" if regex else "")
+        )
+
+    # --- parameters ----------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, doc: str) -> Any:
+        self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        param = self.get_parameter_or(name, Parameter(name, Parameter.Type.NOT_SET))
+        return param.value
+
+    # --- selection and subscriptions -----------------------------------------------------
+    def _wanted(self, resolved: str) -> bool:
+        if self._select_all_graph:
+            return resolved in self._graph
+        return resolved in self._listed or bool(self._regex and self._regex.search(resolved))
+
+    def _subscription_qos(self, resolved: str) -> QoSProfile:
+        if resolved in self._graph:
+            base = qos_for(self._graph[resolved][0])
+            reliability, durability = base.reliability, base.durability
+        else:  # outside the contract: the strongest QoS every publisher offers
+            offered = [i.qos_profile for i in self.get_publishers_info_by_topic(resolved)]
+            reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+            latched = bool(offered) and all(
+                q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
+            )
+            reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+            durability = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.queue_depth,
+            reliability=reliability,
+            durability=durability,
+        )
+
+    def _subscribe(self, resolved: str, msgtype: str) -> None:
+        try:
+            kilted_typestore().get_msgdef(msgtype)
+        except Exception:  # noqa: BLE001 - any lookup failure: the type is not known
+            if msgtype not in self._unknown_types:
+                self._unknown_types.add(msgtype)
+                self.get_logger().warning(
+                    f"not recording {resolved}: type {msgtype} is not in the Kilted typestore"
+                )
+            return
+        try:
+            msg_class = topics.message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            self.get_logger().warning(f"not recording {resolved}: cannot import {msgtype}")
+            return
+        self._types[resolved] = msgtype
+        self.received[resolved] = 0
+
+        def callback(data: bytes, topic: str = resolved) -> None:
+            self._on_message(topic, data)
+
+        self._recorded_subs[resolved] = self.create_subscription(
+            msg_class, resolved, callback, self._subscription_qos(resolved), raw=True
+        )
+
+    def _discover(self) -> None:
+        """Subscribe newly seen matching topics; cache the QoS offered on topics not in the bag."""
+        if self._closed:
+            return
+        if not self._select_all_graph:
+            for name, types in self.get_topic_names_and_types():
+                if name not in self._recorded_subs and self._wanted(name) and types:
+                    if len(types) > 1:
+                        self.get_logger().warning(f"{name} has several types {types}; using {types[0]}")
+                    self._subscribe(name, types[0])
+        for name in self._recorded_subs:
+            if not self.bag.has_topic(name):
+                offered = self._discovered_qos(name)
+                if offered:
+                    self._offered[name] = offered
+
+    def _discovered_qos(self, resolved: str) -> list[Any]:
+        return [qos_from_rclpy(i.qos_profile) for i in self.get_publishers_info_by_topic(resolved)]
+
+    # --- messages --------------------------------------------------------------------------
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self._closed:
+            return
+        log_time = self.get_clock().now().nanoseconds
+        self.received[topic] += 1
+        if not self.bag.has_topic(topic):
+            offered = self._discovered_qos(topic) or self._offered.get(topic, [])
+            self.bag.add_topic(topic, self._types[topic], offered)
+        self.bag.write(topic, log_time, data)
+
+    def _on_flush_timer(self) -> None:
+        if not self._closed:
+            self.bag.maybe_flush()
+
+    # --- counters and close ------------------------------------------------------------
+    @property
+    def written(self) -> dict[str, int]:
+        """Messages written per topic (resolved names)."""
+        return {t: self.bag.written.get(t, 0) for t in self.received}
+
+    def close(self) -> None:
+        """Write the bag's last chunk, index and metadata.yaml; log the counts (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for topic, msgtype in self._types.items():
+            if not self.bag.has_topic(topic):
+                self.bag.add_topic(topic, msgtype, self._offered.get(topic, []))
+        self.bag.close()
+        written = self.written
+        lines = [
+            f"  {t}: received {self.received[t]}, written {written[t]}" for t in sorted(written)
+        ]
+        self.get_logger().info(
+            f"mm_recorder: closed {self.output} ({self.bag.message_count} messages, "
+            f"{self.bag.chunks_written} chunks)\n" + "\n".join(lines)
+        )
+
+    def destroy_node(self) -> None:
+        try:
+            self.close()
+        finally:
+            super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
