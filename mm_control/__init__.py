@@ -1,0 +1,1 @@
+"""ROS-free control laws, estimators and the cubic planner, plus the controller nodes."""

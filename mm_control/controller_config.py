@@ -1,0 +1,150 @@
+"""Whole-controller configurations: 'the report's chapter 5 choice' and 'our default'.
+
+A ``ControllerConfig`` names the law (feedback linearization or a chapter-3 linear scheme),
+the gains of both axes, the payload estimator, the velocity source and the initial mass
+estimate; ``build_controllers`` turns it into the two law objects
+(``update(t, dt, measurement) -> volts``) on a nominal ``VoltageModel``.
+
+``report_chapter5_config()``: feedback linearization + sliding-mode estimation with the 10/(s+10)
+filter, K_p = diag(49, 16), K_d = diag(14, 8), lambda = (1, 0.1) (report chapter 5). Two
+additions the report does not specify: the nut reference filter (w_n = 10 rad/s, 0.45 m/s,
+5 m/s^2; the report steps the target) and a boundary layer sat(s Y / 500) on the relay. The
+report assumed noiseless measurements; with the amplifier's back-EMF noise (about 0.5 rad/s
+after its filter) a pure sgn(s Y) switches on noise whenever s is near zero, and with the
+estimate clamped at the 2 kg bound those switches only pull it down: in the chapter-5 run it
+dipped to 1.87-1.89 kg after 3 s (within 5 % for good only from 4.7-5.0 s) and the nut strayed
+up to 8 mm from the estimate's balance point 2-2.5 s after the move. With the layer: within
+5 % from 1.08 s, nut within 0.33 mm.
+
+``default_config()``: our tuning. Feedback linearization with a stiffer micro loop
+(K_p = 2500, K_d = 100: double pole at -50 rad/s) and least-squares estimation (H(s) =
+200/(s+200), forgetting 0.2 s, covariance reset when |eps_f| > 1 V: at the start and at a pick
+or place; in tracking and holding |eps_f| stays below 0.4 V),
+and a macro loop K_p = 400, K_d = 40 (-20 rad/s) behind a 20 rad/s, 0.3 m/s, 3 m/s^2 reference
+filter: the 0.152 m nut travel from the 0.35 kg to the 2 kg balance point takes about 0.65 s
+at up to 0.3 m/s (22 V of back-EMF at that speed: the macro command peaks at 22.6 V of 27.5 V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mm_control.balancing import BalanceReferenceConfig, BalancingConfig, BalancingController
+from mm_control.estimators import EstimatorConfig, make_estimator
+from mm_control.feedback_linearization import AxisGains
+from mm_control.linear_schemes import (
+    SCHEMES,
+    LinearMacroController,
+    LinearMicroController,
+    LinearSchemeGains,
+    table_3_4_gains,
+)
+from mm_control.measurement import MeasurementConfig
+from mm_control.model import VoltageModel
+from mm_control.tracking import TrackingConfig, TrackingController
+from mm_msgs_py.validation import ParameterError, Validated, quantity
+from mm_sim.params import PlantParams
+
+LAWS = ("feedback_linearization", "linear")
+
+
+@dataclass(frozen=True)
+class ControllerConfig(Validated):
+    """Everything both controller nodes need (the nodes' parameters map onto these fields)."""
+
+    law: str = "feedback_linearization"
+    scheme: str = "balancing_tracking"
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    balancing: BalancingConfig = field(default_factory=BalancingConfig)
+    linear: LinearSchemeGains | None = None  # None: table 3-4's gains for ``scheme``
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
+    initial_mass_estimate: float = quantity(0.35, "kg", 0.0, 10.0, "m_hat before any estimate")
+
+    def check_consistency(self) -> None:
+        if self.law not in LAWS:
+            raise ParameterError(f"ControllerConfig.law = {self.law!r} is not one of {LAWS}")
+        if self.scheme not in SCHEMES:
+            raise ParameterError(
+                f"ControllerConfig.scheme = {self.scheme!r} is not one of {SCHEMES}"
+            )
+        if self.law == "feedback_linearization" and self.scheme != "balancing_tracking":
+            raise ParameterError(
+                "ControllerConfig: feedback linearization is built on the balancing_tracking "
+                f"scheme (report chapter 4), not {self.scheme!r}"
+            )
+
+    @property
+    def linear_gains(self) -> LinearSchemeGains:
+        return self.linear if self.linear is not None else table_3_4_gains(self.scheme)
+
+
+def report_chapter5_config() -> ControllerConfig:
+    """FL + sliding mode, K_p = diag(49, 16), K_d = diag(14, 8), lambda = (1, 0.1)."""
+    return ControllerConfig(
+        tracking=TrackingConfig(gains=AxisGains(kp=49.0, kd=14.0, lam=1.0)),
+        balancing=BalancingConfig(
+            gains=AxisGains(kp=16.0, kd=8.0, lam=0.1),
+            reference=BalanceReferenceConfig(bandwidth=10.0, max_speed=0.45, max_accel=5.0),
+        ),
+        estimator=EstimatorConfig(kind="sliding_mode", sm_boundary_layer=500.0),
+    )
+
+
+def default_config() -> ControllerConfig:
+    """Our best tuning (see the module docstring)."""
+    return ControllerConfig(
+        tracking=TrackingConfig(gains=AxisGains(kp=2500.0, kd=100.0, lam=0.0)),
+        balancing=BalancingConfig(
+            gains=AxisGains(kp=400.0, kd=40.0, lam=0.0),
+            reference=BalanceReferenceConfig(bandwidth=20.0, max_speed=0.3, max_accel=3.0),
+        ),
+        estimator=EstimatorConfig(
+            kind="least_squares",
+            ls_filter_bandwidth=200.0,
+            ls_forgetting_time=0.2,
+            ls_reset_threshold=1.0,
+        ),
+    )
+
+
+def linear_scheme_config(scheme: str, known_mass: float | None = None) -> ControllerConfig:
+    """A chapter-3 scheme with table 3-4's gains. ``known_mass``: the report's 'observable'
+    payload (fixed m_hat, used by balancing_tracking's target); None = the initial estimate."""
+    return ControllerConfig(
+        law="linear",
+        scheme=scheme,
+        estimator=EstimatorConfig(kind="none"),
+        initial_mass_estimate=0.35 if known_mass is None else known_mass,
+    )
+
+
+@dataclass
+class ControllerPair:
+    """The two laws of one configuration: ``micro`` (runs the estimator) and ``macro``."""
+
+    micro: TrackingController | LinearMicroController
+    macro: BalancingController | LinearMacroController
+    config: ControllerConfig
+    model: VoltageModel
+
+
+def build_controllers(
+    config: ControllerConfig, model_params: PlantParams | None = None
+) -> ControllerPair:
+    """The micro and macro law objects of ``config`` on the nominal model ``model_params``."""
+    model = VoltageModel(model_params)
+    m0 = config.initial_mass_estimate
+    estimator = make_estimator(config.estimator, model, m0)
+    if config.law == "feedback_linearization":
+        micro: TrackingController | LinearMicroController = TrackingController(
+            config.tracking, model, estimator
+        )
+        macro: BalancingController | LinearMacroController = BalancingController(
+            config.balancing, model, m0
+        )
+    else:
+        gains = config.linear_gains
+        micro = LinearMicroController(config.scheme, gains, model, estimator)
+        macro = LinearMacroController(config.scheme, gains, model, m0)
+    return ControllerPair(micro, macro, config, model)

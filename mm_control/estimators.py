@@ -1,0 +1,241 @@
+"""Online payload estimation (report sections 4-2 and 4-3), bounded to the payload range.
+
+All estimators see only measurements, the micro law's sliding variable and reference, and the
+micro voltage that was applied over the last period. The payload enters the micro row of the
+voltage model linearly (``VoltageModel``):  V_m = V_0(q, q', q'') + m Y(q, q'').
+
+``sliding_mode`` (section 4-2; our reading). From E' = ... + s (m_hat - m) Y (see
+``feedback_linearization``), E' <= -s^T M_hat K_d s - lambda e^T M_hat K_p e whenever the model's
+payload m_sw makes (m_sw - m) of the sign opposite to s Y. The report switches its model error
+by +-rho with rho = 2 - 0.35 = 1.65 kg, the largest possible |m_hat - m|; so the switching
+payload about the present estimate,
+
+    m_sw = m_hat - rho sgn(s Y),
+
+satisfies the condition for every payload within rho of m_hat. Signs: s > 0 means the link is
+beyond its reference; at 0 < phi < pi, Y < 0 (gravity dominates), so s > 0 (the link sags
+forward) switches to the heavier model, as it must. The report's separate relays for M~ (on
+sgn(s q_r'')) and G~ (on sgn(s)) are the two halves of this one relay on sgn(s Y) for the one
+unknown m; its numeric rules flip the G~ sign relative to its own first rules, and its rule on
+'G + G~' switching m_hat = +-2 kg we do not use. The switching payload goes through the report's
+low-pass filter 10/(s + 10); the filter output is the estimate both laws use (the equivalent
+control: the mean of the relay that keeps s near zero). With the relay centred on the filter's
+own output the loop is m_hat' = -w rho sgn(s Y), a symmetric sign-gradient law (relay levels
+fixed at the range ends instead would bias the mean towards the range centre). The estimate
+is clamped to [mass_min, mass_max]. An optional boundary layer replaces sgn(x) by sat(x / eps)
+(then m_hat' = -(w rho / eps) s Y inside the layer); with the back-EMF noise a pure sgn
+switches on noise near s = 0 (see ``controller_config``).
+
+``least_squares`` (section 4-3, indirect adaptive). Filter the micro row of eq. 4-1 with
+H(s) = w/(s + w) (the acceleration becomes w (beta' - H beta'), so no q'' is needed):
+
+    y = H V_m - R_m J_m/k_i H[s beta'] - C_11 H beta' - R_m k r/(k_i k_g) H[a sin phi]
+    W = R_m/k_i ( l^2/k_g^2 H[s beta'] - g l/k_g H[sin phi] )                 => y = W m
+
+eps_f = y - W m_hat is the filtered prediction error. Least squares (eq. 4-8) gives
+P^{-1}' = W^T W and m_hat' = +P W^T eps_f. The report's eq. 4-9 'm_hat' = -P W^T eps_f' is the
+sign slip: from eq. 4-8, P^{-1} m_hat' = W^T y - W^T W m_hat = +W^T eps_f. We add exponential
+forgetting P^{-1}' = -P^{-1}/T_f + W^T W (so the estimator keeps tracking a pick or a place;
+T_f = 0 gives the report's P' = -P W^T W P), a floor on P^{-1} (a ceiling on P), a reset of P
+to P(0) whenever |eps_f| exceeds ``ls_reset_threshold`` (the data stopped fitting: a pick or a
+place; in tracking |eps_f| stays below 0.4 V, a 1.65 kg step gives 10-15 V), and a
+projection of m_hat onto [mass_min, mass_max]. Discretely, P^{-1} <- e^{-T/T_f} P^{-1} + W^2 T
+and m_hat <- m_hat + P W eps_f T, stable for any P. The back-EMF velocity reaches us through the
+amplifier's first-order filter; the other signals are passed through the same lag
+(``ls_velocity_lag``: 2 ms, the amplifier's filter; add any extra measurement filter, or use
+about the filter's time constant + T/2 for the encoder source) so that y = W m still holds.
+
+``none``: m_hat stays at its initial value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mm_control.measurement import Measurement
+from mm_control.model import VoltageModel
+from mm_msgs_py.validation import ParameterError, Validated, quantity
+
+ESTIMATOR_KINDS = ("sliding_mode", "least_squares", "none")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig(Validated):
+    """Which estimator and its tuning. Masses in kg."""
+
+    kind: str = "least_squares"
+    mass_min: float = quantity(0.35, "kg", 0.0, 10.0, "lower bound of the estimate")
+    mass_max: float = quantity(2.0, "kg", 0.0, 10.0, "upper bound of the estimate")
+    # sliding mode (section 4-2)
+    sm_filter_bandwidth: float = quantity(10.0, "rad/s", 0.01, 1e4, "w of the w/(s+w) filter")
+    sm_switching_amplitude: float = quantity(
+        1.65, "kg", 0.0, 100.0, "rho: relay amplitude about m_hat (report: 2 - 0.35 kg)"
+    )
+    sm_boundary_layer: float = quantity(
+        0.0, "V/(kg s)", 0.0, 1e6, "eps of sat(s Y / eps); 0 = sgn"
+    )
+    # least squares (section 4-3)
+    ls_filter_bandwidth: float = quantity(200.0, "rad/s", 0.01, 1e4, "w of H(s) = w/(s+w)")
+    ls_initial_covariance: float = quantity(
+        10.0, "kg^2/(V^2 s)", 1e-9, 1e9, "P(0): large = trust the data at once"
+    )
+    ls_max_covariance: float = quantity(10.0, "kg^2/(V^2 s)", 1e-9, 1e9, "ceiling on P")
+    ls_forgetting_time: float = quantity(
+        0.2, "s", 0.0, 1e6, "T_f of exponential forgetting (0 = none, the report's RLS)"
+    )
+    ls_reset_threshold: float = quantity(
+        1.0, "V", 0.0, 1e3, "|eps_f| above this resets P to P(0) (a pick/place); 0 = never"
+    )
+    ls_velocity_lag: float = quantity(
+        0.002, "s", 0.0, 1.0, "lag of the velocity measurement, applied to the other signals"
+    )
+
+    def check_consistency(self) -> None:
+        if self.kind not in ESTIMATOR_KINDS:
+            raise ParameterError(
+                f"EstimatorConfig.kind = {self.kind!r} is not one of {ESTIMATOR_KINDS}"
+            )
+        if not self.mass_min <= self.mass_max:
+            raise ParameterError(
+                f"EstimatorConfig: mass_min = {self.mass_min} kg > mass_max = {self.mass_max} kg"
+            )
+
+    def clamp(self, m: float) -> float:
+        return min(max(m, self.mass_min), self.mass_max)
+
+
+@dataclass(frozen=True)
+class EstimatorInput:
+    """What an estimator gets each period."""
+
+    measurement: Measurement
+    applied_voltage: float  # V_m over the period that just ended [V]
+    sliding: float  # s of the micro axis [rad/s]
+    reference_accel: float  # beta_r'' of the micro axis [rad/s^2]
+
+
+class PayloadEstimator:
+    """Base: ``update(t, dt, sample) -> m_hat`` and the present ``mass_estimate``."""
+
+    def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
+        self.config = config
+        self.model = model
+        self.mass_estimate = config.clamp(initial_mass)
+        self.signal = 0.0  # diagnostic: relay value (sliding) or prediction error (LS)
+
+    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        del t, dt, sample
+        return self.mass_estimate
+
+
+class FixedEstimator(PayloadEstimator):
+    """``none``: m_hat = the initial estimate."""
+
+
+class SlidingModeEstimator(PayloadEstimator):
+    """m_hat = clamp( w/(s+w) [ m_hat - rho sgn(s Y) ] ), Y = dV_m/dm at beta_r''."""
+
+    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        c = self.config
+        meas = sample.measurement
+        Y = self.model.micro_regressor(meas.beta, sample.reference_accel)
+        x = sample.sliding * Y
+        if c.sm_boundary_layer > 0.0:
+            u = min(max(x / c.sm_boundary_layer, -1.0), 1.0)
+        else:
+            u = (x > 0.0) - (x < 0.0)
+        # the relay switches the model's payload by +-rho about the present estimate
+        self.signal = self.mass_estimate - c.sm_switching_amplitude * u
+        if dt > 0.0:
+            alpha = 1.0 - math.exp(-c.sm_filter_bandwidth * dt)
+            # clamp the filter state itself, not only its output: no wind-up past a bound
+            # while the relay keeps asking for more (true payload at the bound)
+            self.mass_estimate = c.clamp(
+                self.mass_estimate + alpha * (self.signal - self.mass_estimate)
+            )
+        return self.mass_estimate
+
+
+class _Lowpass:
+    """First-order w/(s+w), exact for an input held over the period (callers pass the period's
+    mean for smooth signals: second-order accurate)."""
+
+    __slots__ = ("bandwidth", "value")
+
+    def __init__(self, bandwidth: float) -> None:
+        self.bandwidth = bandwidth
+        self.value = 0.0  # zero start: the filtered identity holds from t = 0 (plant at rest)
+
+    def step(self, dt: float, u: float) -> float:
+        if self.bandwidth == math.inf:
+            self.value = u
+        else:
+            self.value += (1.0 - math.exp(-self.bandwidth * dt)) * (u - self.value)
+        return self.value
+
+
+class LeastSquaresEstimator(PayloadEstimator):
+    """Filtered prediction error + recursive least squares with forgetting (section 4-3)."""
+
+    def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
+        super().__init__(config, model, initial_mass)
+        w = config.ls_filter_bandwidth
+        lag = config.ls_velocity_lag
+        lag_bw = math.inf if lag == 0.0 else 1.0 / lag
+        # lag stage (matches the velocity sensor) then H(s), for V, sin(phi) and a sin(phi)
+        self._lag = {k: _Lowpass(lag_bw) for k in ("v", "s", "as")}
+        self._h = {k: _Lowpass(w) for k in ("v", "s", "as", "rate")}
+        self._information = 1.0 / config.ls_initial_covariance  # P^{-1}
+        self._previous: tuple[float, float, float] | None = None
+        self.covariance = config.ls_initial_covariance
+        self.resets = 0
+
+    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        c, md = self.config, self.model
+        meas = sample.measurement
+        sin_phi = math.sin(meas.phi)
+        now = (sin_phi, meas.a * sin_phi, meas.beta_rate)
+        if self._previous is None or dt <= 0.0:
+            self._previous = now  # no period has elapsed yet: nothing to filter
+            return self.mass_estimate
+        prev = self._previous
+        self._previous = now
+        # V was held over the period; the smooth signals enter as the period's mean
+        lag, h = self._lag, self._h
+        hv = h["v"].step(dt, lag["v"].step(dt, sample.applied_voltage))
+        hs = h["s"].step(dt, lag["s"].step(dt, 0.5 * (prev[0] + now[0])))
+        has = h["as"].step(dt, lag["as"].step(dt, 0.5 * (prev[1] + now[1])))
+        hrate = h["rate"].step(dt, 0.5 * (prev[2] + now[2]))
+        haccel = c.ls_filter_bandwidth * (meas.beta_rate - hrate)  # H[s beta'] = w (b' - Hb')
+        rki = md.micro_volt_per_torque  # R_m / k_i
+        y = (
+            hv
+            - md.micro_rotor_inertia * haccel
+            - md.micro_damping * hrate
+            - rki * md.k * md.r / md.kg * has
+        )
+        W = md.micro_inertia_per_kg * haccel - rki * md.g * md.l / md.kg * hs
+        eps = y - W * self.mass_estimate
+        forget = math.exp(-dt / c.ls_forgetting_time) if c.ls_forgetting_time > 0.0 else 1.0
+        if c.ls_reset_threshold > 0.0 and abs(eps) > c.ls_reset_threshold:
+            # the data no longer fit the estimate (the payload changed): forget the past
+            self._information = 1.0 / c.ls_initial_covariance
+            self.resets += 1
+        self._information = max(forget * self._information + W * W * dt, 1.0 / c.ls_max_covariance)
+        self.covariance = 1.0 / self._information
+        self.signal = eps
+        self.mass_estimate = c.clamp(self.mass_estimate + self.covariance * W * eps * dt)
+        return self.mass_estimate
+
+
+def make_estimator(
+    config: EstimatorConfig, model: VoltageModel, initial_mass: float
+) -> PayloadEstimator:
+    """The estimator ``config.kind`` names, starting at ``initial_mass`` [kg]."""
+    kinds = {
+        "sliding_mode": SlidingModeEstimator,
+        "least_squares": LeastSquaresEstimator,
+        "none": FixedEstimator,
+    }
+    return kinds[config.kind](config, model, initial_mass)

@@ -1,0 +1,140 @@
+"""``mm_planner``: goals in, cubic plans out (report appendix C).
+
+Subscribes ``goal`` (trajectory_msgs/JointTrajectory, joint ``link``: positions[0] in rad,
+time_from_start counted from the goal's receipt, velocities optional) and ``motors/feedback``
+(the measured link angle, and the plant's clock). Publishes ``trajectory`` once per new plan:
+reliable + transient local (latched), so a tracking node that joins late still gets it;
+header.stamp = the plan's start, knots with positions, velocities, accelerations.
+
+The receipt time is the stamp of the newest feedback sample: the plant's clock, which is the
+node clock under ``use_sim_time`` in lockstep and the wall clock in real time (before any
+feedback: the node clock). A new goal starts from the present reference, so it blends without
+a jump; before the first plan it starts from the measured link angle at rest. A goal outside
+the link range, with a non-positive duration or non-increasing times is rejected with a
+logged reason, and the running plan continues.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from mm_control.planner import (
+    CubicPlan,
+    PlannerLimits,
+    PlanningError,
+    ViaPoint,
+    plan_cubic,
+    replan,
+)
+from mm_msgs_py import topics
+from mm_msgs_py.messages import (
+    MessageFormatError,
+    MotorFeedback,
+    TrajectoryKnots,
+    goal_points_from_msg,
+)
+from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.qos import qos_for
+from mm_msgs_py.units import Transmission
+
+
+def plan_to_knots(plan: CubicPlan) -> TrajectoryKnots:
+    start = plan.knots[0].t
+    return TrajectoryKnots(
+        start_ns=round(start * 1e9),
+        times=tuple(k.t - start for k in plan.knots),
+        positions=tuple(k.pos for k in plan.knots),
+        velocities=tuple(k.vel for k in plan.knots),
+        accelerations=tuple(k.acc for k in plan.knots),
+    )
+
+
+def knots_to_plan(knots: TrajectoryKnots) -> CubicPlan:
+    start = knots.start_ns * 1e-9
+    return CubicPlan.from_points(
+        [start + t for t in knots.times], knots.positions, knots.velocities
+    )
+
+
+class PlannerNode(Node):
+    """Cubic planner node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("mm_planner", **kwargs)
+        deg = ParameterDescriptor(description="link range a plan must stay in [rad]")
+        limits = PlannerLimits()
+        self.declare_parameter("min_angle", limits.min_angle, deg)
+        self.declare_parameter("max_angle", limits.max_angle, deg)
+        self.declare_parameter("counts_per_turn", 512)
+        self.limits = PlannerLimits(
+            min_angle=float(self.get_parameter("min_angle").value),
+            max_angle=float(self.get_parameter("max_angle").value),
+        )
+        self._transmission = Transmission(
+            counts_per_turn=self.get_parameter("counts_per_turn").value
+        )
+        self.plan: CubicPlan | None = None
+        self.plans_published = 0
+        self.rejected: list[str] = []
+        self._now_ns: int | None = None
+        self._measured_phi: float | None = None
+        self._pub = self.create_publisher(
+            JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
+        )
+        self.create_subscription(
+            JointState, topics.MOTOR_FEEDBACK, self._on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
+
+    def _on_feedback(self, msg: JointState) -> None:
+        try:
+            fb = MotorFeedback.from_msg(msg)
+        except MessageFormatError as err:
+            self.get_logger().error(f"bad feedback: {err}", throttle_duration_sec=5.0)
+            return
+        self._now_ns = fb.stamp_ns
+        self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)
+
+    def now_s(self) -> float:
+        if self._now_ns is not None:
+            return self._now_ns * 1e-9
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_goal(self, msg: JointTrajectory) -> None:
+        t_now = self.now_s()
+        try:
+            points = [
+                ViaPoint(p.position, p.time_from_start, p.velocity)
+                for p in goal_points_from_msg(msg)
+            ]
+            if self.plan is not None:
+                plan = replan(self.plan, t_now, points, self.limits)
+            elif self._measured_phi is not None:
+                plan = plan_cubic(t_now, self._measured_phi, 0.0, points, self.limits)
+            else:
+                raise PlanningError("no feedback yet: the link angle to start from is unknown")
+        except (PlanningError, MessageFormatError) as err:
+            self.rejected.append(str(err))
+            self.get_logger().error(f"goal rejected: {err}")
+            return
+        self.plan = plan
+        self._pub.publish(plan_to_knots(plan).to_msg())
+        self.plans_published += 1
+        end = plan.knots[-1]
+        self.get_logger().info(
+            f"plan {self.plans_published}: from t={t_now:.3f} s to {end.pos:.4f} rad at "
+            f"t={end.t:.3f} s ({len(plan.knots) - 1} segment(s))"
+        )
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlannerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

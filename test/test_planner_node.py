@@ -1,0 +1,125 @@
+"""The planner node on a real executor: goals in, latched cubic plans out."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from mm_control.planner_node import PlannerNode, knots_to_plan  # noqa: E402
+from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.messages import GoalPoint, MotorFeedback, TrajectoryKnots, goal_msg  # noqa: E402
+from mm_msgs_py.qos import qos_for  # noqa: E402
+from mm_msgs_py.units import Transmission  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("ros")
+
+
+class FakeArm(Node):
+    """Publishes feedback at a fixed link angle and plant time; sends goals; keeps plans."""
+
+    def __init__(self, namespace: str) -> None:
+        super().__init__("fake_arm", namespace=namespace)
+        self.feedback = self.create_publisher(
+            JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
+        self.plans: list[TrajectoryKnots] = []
+
+    def listen(self) -> None:
+        """Subscribe to the latched trajectory (possibly after it was published)."""
+        self.create_subscription(
+            JointTrajectory,
+            topics.TRAJECTORY,
+            lambda m: self.plans.append(TrajectoryKnots.from_msg(m)),
+            qos_for(topics.TRAJECTORY),
+        )
+
+    def send_feedback(self, t: float, phi: float) -> None:
+        counts = Transmission().micro_counts(phi)
+        self.feedback.publish(MotorFeedback(round(t * 1e9), counts, 0, 0.0, 0.0, 0.0, 0.0).to_msg())
+
+
+@pytest.fixture
+def graph(namespace):
+    planner = PlannerNode(namespace=namespace)
+    arm = FakeArm(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(planner)
+    ex.add_node(arm)
+    assert spin_until(ex, lambda: arm.goals.get_subscription_count() > 0, 10.0)
+    assert spin_until(ex, lambda: arm.feedback.get_subscription_count() > 0, 10.0)
+    yield planner, arm, ex
+    for node in (planner, arm):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+
+
+def test_first_goal_plans_from_the_measured_angle_and_a_late_subscriber_gets_it(graph):
+    planner, arm, ex = graph
+    phi0 = math.radians(60.0)
+    arm.send_feedback(1.5, phi0)
+    assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(90.0), 3.0)]))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    arm.listen()  # joins after the plan was published: transient local delivers it
+    assert spin_until(ex, lambda: len(arm.plans) == 1, 5.0)
+    knots = arm.plans[0]
+    assert knots.start_ns == 1_500_000_000, "the plan starts at the receipt (plant) time"
+    assert knots.times == pytest.approx((0.0, 3.0), abs=1e-9)
+    assert knots.positions[0] == pytest.approx(phi0, abs=math.pi / 512 / 410)
+    assert knots.positions[1] == pytest.approx(math.radians(90.0), abs=1e-12)
+    assert knots.velocities == pytest.approx((0.0, 0.0), abs=1e-12)
+    plan = knots_to_plan(knots)
+    mid = plan.sample(1.5 + 1.5)
+    assert mid.pos == pytest.approx((knots.positions[0] + knots.positions[1]) / 2, abs=1e-12)
+    # cubic with rest ends: peak speed 1.5 * distance / duration at the middle
+    assert mid.vel == pytest.approx(1.5 * (knots.positions[1] - knots.positions[0]) / 3.0, rel=1e-9)
+
+
+def test_goal_mid_motion_blends_without_a_jump(graph):
+    planner, arm, ex = graph
+    arm.send_feedback(0.0, math.radians(60.0))
+    assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(120.0), 2.0)]))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    first = planner.plan
+    arm.send_feedback(1.0, math.radians(90.0))
+    spin_until(ex, lambda: planner._now_ns == 1_000_000_000, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(40.0), 1.5)]))
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+    before, after = first.sample(1.0), planner.plan.sample(1.0)
+    assert after.pos == pytest.approx(before.pos, abs=1e-12)
+    assert after.vel == pytest.approx(before.vel, abs=1e-12)
+    assert planner.plan.sample(2.5).pos == pytest.approx(math.radians(40.0), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("point", "reason"),
+    [
+        (GoalPoint(math.radians(160.0), 2.0), "outside the link range"),
+        (GoalPoint(math.radians(20.0), 2.0), "outside the link range"),
+        (GoalPoint(math.radians(90.0), 0.0), "not positive"),
+        (GoalPoint(math.radians(90.0), -1.0), "not positive"),
+    ],
+)
+def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, reason):
+    planner, arm, ex = graph
+    arm.send_feedback(0.0, math.radians(60.0))
+    assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(100.0), 2.0)]))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    running = planner.plan
+    arm.goals.publish(goal_msg([point]))
+    assert spin_until(ex, lambda: len(planner.rejected) == 1, 5.0)
+    assert reason in planner.rejected[0]
+    assert planner.plan is running and planner.plans_published == 1
