@@ -18,7 +18,14 @@ setup(
     ],
     package_data={"mm_sim": ["py.typed"], "mm_control": ["py.typed"], "mm_msgs_py": ["py.typed"]},
     python_requires=">=3.10",
-    install_requires=["numpy", "scipy", "PyYAML"],
+    install_requires=[
+        "numpy",
+        "scipy",
+        "PyYAML",
+        "rosbags>=0.11.9,<0.12",
+        "mcap>=1.2",
+        "mcap-ros2-support>=0.5",
+    ],
     extras_require={
         # A machine without a system ROS 2 install gets rclpy and the messages as wheels.
         "ros-wheels": [
@@ -35,6 +42,10 @@ setup(
     entry_points={
         "console_scripts": [
             "mm_plant = mm_sim.plant_node:main",
+            "mm_recorder = mm_msgs_py.recorder_node:main",
+            "mm_planner = mm_control.planner_node:main",
+            "mm_tracking_controller = mm_control.tracking_node:main",
+            "mm_balancing_controller = mm_control.balancing_node:main",
         ],
     },
 )

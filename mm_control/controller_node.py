@@ -12,19 +12,28 @@ publishes its internal state on ``~/state`` (sensor_msgs/JointState: ``name`` = 
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+import numbers
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.measurement import Measurement, MeasurementConfig, MeasurementProcessor
+from mm_control.controller_config import ControllerPair, build_controllers, default_config
+from mm_control.measurement import Measurement, MeasurementProcessor
+from mm_control.planner import CubicPlan, PlanningError
+from mm_control.planner_node import knots_to_plan
 from mm_msgs_py import topics
-from mm_msgs_py.messages import MessageFormatError, MotorFeedback, ns_to_stamp
+from mm_msgs_py.messages import MessageFormatError, MotorFeedback, TrajectoryKnots, ns_to_stamp
+from mm_msgs_py.parameters import declare_config, read_config
 from mm_msgs_py.qos import STREAM_QOS, qos_for
 from mm_msgs_py.units import Transmission
+from mm_msgs_py.validation import ParameterError
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 STATE_TOPIC = "~/state"
@@ -33,18 +42,25 @@ STATE_TOPIC = "~/state"
 class ControllerNode(Node):
     """Base of the controller nodes: subclasses implement ``control(t, dt, measurement)``."""
 
-    def __init__(
-        self,
-        node_name: str,
-        command_topic: str,
-        measurement: MeasurementConfig,
-        transmission: Transmission,
-        control_period: float,
-        **kwargs: Any,
-    ) -> None:
+    def __init__(self, node_name: str, command_topic: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self._processor = MeasurementProcessor(measurement, transmission)
-        self._period = control_period
+        # Parameters: the whole ControllerConfig (dotted names, defaults = our best
+        # controller, config/controllers.yaml) plus the sampling facts both nodes need.
+        declare_config(self, default_config())
+        self.declare_parameter("control_period", 0.001)
+        self.declare_parameter("counts_per_turn", 512)
+        self.config = read_config(self, default_config())
+        period = self.get_parameter("control_period").value
+        if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
+            raise ParameterError(f"control_period = {period!r} s is outside [1e-05, 0.1] s")
+        transmission = Transmission(counts_per_turn=self.get_parameter("counts_per_turn").value)
+        self.pair: ControllerPair = build_controllers(self.config)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._processor = MeasurementProcessor(self.config.measurement, transmission)
+        self._period = float(period)
+        self._pending_plan: CubicPlan | None = None
+        self._apply_plan: Callable[[CubicPlan], None] | None = None
+        self.plans_received = 0
         self._last_stamp: int | None = None
         self.answered = 0
         self.ignored_repeats = 0
@@ -56,13 +72,51 @@ class ControllerNode(Node):
             JointState, topics.MOTOR_FEEDBACK, self._on_feedback, qos_for(topics.MOTOR_FEEDBACK)
         )
 
+    def follow_trajectory(self, apply: Callable[[CubicPlan], None]) -> None:
+        """Subscribe to the latched ``trajectory``; each plan is handed to ``apply`` at the
+        first sample at or after its start (until then the previous plan runs), so a plan
+        announced ahead of its start time switches in exactly then."""
+        self._apply_plan = apply
+        self.create_subscription(
+            JointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos_for(topics.TRAJECTORY)
+        )
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            self._pending_plan = knots_to_plan(TrajectoryKnots.from_msg(msg))
+        except (MessageFormatError, PlanningError) as err:
+            self.get_logger().error(f"trajectory rejected: {err}")
+            return
+        self.plans_received += 1
+
     def control(self, t: float, dt: float, measurement: Measurement) -> float:
         """The voltage command for this sample [V]."""
         raise NotImplementedError
 
+    def law_state(self) -> Any:
+        """The law's state dataclass after the last ``control`` call (None: nothing to say)."""
+        return None
+
     def state_signals(self) -> tuple[Sequence[str], Sequence[float]]:
-        """(names, values) of the internal state after the last ``control`` call."""
-        return (), ()
+        """(names, values) of the numeric fields of ``law_state()``."""
+        state = self.law_state()
+        if state is None:
+            return (), ()
+        pairs = [
+            (f.name, getattr(state, f.name))
+            for f in dataclasses.fields(state)
+            if isinstance(getattr(state, f.name), numbers.Real)
+        ]
+        return [n for n, _ in pairs], [v for _, v in pairs]
+
+    def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
+        for change in changes:
+            if change.name != "use_sim_time":
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{change.name} is read-only at run time (restart the node)",
+                )
+        return SetParametersResult(successful=True)
 
     def _on_feedback(self, msg: JointState) -> None:
         try:
@@ -76,6 +130,10 @@ class ControllerNode(Node):
         dt = self._period if self._last_stamp is None else (fb.stamp_ns - self._last_stamp) * 1e-9
         self._last_stamp = fb.stamp_ns
         t = fb.stamp_ns * 1e-9
+        pending = self._pending_plan
+        if pending is not None and self._apply_plan is not None and t >= pending.start_time:
+            self._apply_plan(pending)
+            self._pending_plan = None
         measurement = self._processor.update(t, dt, fb)
         volts = self.control(t, dt, measurement)
         if not math.isfinite(volts):

@@ -6,12 +6,15 @@ time_from_start counted from the goal's receipt, velocities optional) and ``moto
 reliable + transient local (latched), so a tracking node that joins late still gets it;
 header.stamp = the plan's start, knots with positions, velocities, accelerations.
 
-The receipt time is the stamp of the newest feedback sample: the plant's clock, which is the
-node clock under ``use_sim_time`` in lockstep and the wall clock in real time (before any
-feedback: the node clock). A new goal starts from the present reference, so it blends without
-a jump; before the first plan it starts from the measured link angle at rest. A goal outside
-the link range, with a non-positive duration or non-increasing times is rejected with a
-logged reason, and the running plan continues.
+A goal's plan starts at its header.stamp when that is set (non-zero, as ros2_control's
+trajectory controllers read it: "start at this time"; a time in the past means now) and
+otherwise at its receipt: the stamp of the newest feedback sample, i.e. the plant's clock,
+which is the node clock under ``use_sim_time`` in lockstep and the wall clock in real time.
+The first feedback sample makes a plan that holds the measured link angle (published, so the
+tracking node holds it too). A new goal starts from the reference of the present plan at the
+start time, so it blends without a jump. A goal outside the link range, with a non-positive
+duration or non-increasing times, or before any feedback, is rejected with a logged reason,
+and the running plan continues.
 """
 
 from __future__ import annotations
@@ -28,7 +31,6 @@ from mm_control.planner import (
     PlannerLimits,
     PlanningError,
     ViaPoint,
-    plan_cubic,
     replan,
 )
 from mm_msgs_py import topics
@@ -37,6 +39,7 @@ from mm_msgs_py.messages import (
     MotorFeedback,
     TrajectoryKnots,
     goal_points_from_msg,
+    stamp_to_ns,
 )
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.qos import qos_for
@@ -99,6 +102,8 @@ class PlannerNode(Node):
             return
         self._now_ns = fb.stamp_ns
         self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)
+        if self.plan is None:
+            self._publish(CubicPlan.hold(fb.stamp_ns * 1e-9, self._measured_phi))
 
     def now_s(self) -> float:
         if self._now_ns is not None:
@@ -106,30 +111,30 @@ class PlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_goal(self, msg: JointTrajectory) -> None:
-        t_now = self.now_s()
+        start = max(self.now_s(), stamp_to_ns(msg.header.stamp) * 1e-9)
         try:
             points = [
                 ViaPoint(p.position, p.time_from_start, p.velocity)
                 for p in goal_points_from_msg(msg)
             ]
-            if self.plan is not None:
-                plan = replan(self.plan, t_now, points, self.limits)
-            elif self._measured_phi is not None:
-                plan = plan_cubic(t_now, self._measured_phi, 0.0, points, self.limits)
-            else:
+            if self.plan is None:
                 raise PlanningError("no feedback yet: the link angle to start from is unknown")
+            plan = replan(self.plan, start, points, self.limits)
         except (PlanningError, MessageFormatError) as err:
             self.rejected.append(str(err))
             self.get_logger().error(f"goal rejected: {err}")
             return
+        self._publish(plan)
+        end = plan.knots[-1]
+        self.get_logger().info(
+            f"plan {self.plans_published}: from t={start:.3f} s to {end.pos:.4f} rad at "
+            f"t={end.t:.3f} s ({len(plan.knots) - 1} segment(s))"
+        )
+
+    def _publish(self, plan: CubicPlan) -> None:
         self.plan = plan
         self._pub.publish(plan_to_knots(plan).to_msg())
         self.plans_published += 1
-        end = plan.knots[-1]
-        self.get_logger().info(
-            f"plan {self.plans_published}: from t={t_now:.3f} s to {end.pos:.4f} rad at "
-            f"t={end.t:.3f} s ({len(plan.knots) - 1} segment(s))"
-        )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -111,6 +112,9 @@ class PlantNode(Node):
         self.plant = JointPlant(self.params, initial, seed=values["seed"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.finished = False
+        # In-process hook, called with the plant just before each new sample goes out (a
+        # scenario runner injects its timed events here); None for a plain node.
+        self.on_sample: Callable[[JointPlant], None] | None = None
 
         self._feedback_pub = self.create_publisher(
             JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
@@ -312,6 +316,8 @@ class PlantNode(Node):
         if not resend:
             self.resends_for_sample = 0
         self._sent_wall = time.monotonic() if not resend else self._sent_wall
+        if self.on_sample is not None and not resend:
+            self.on_sample(self.plant)
         if self._clock_pub is not None and not resend:
             ns_to_stamp(stamp, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)

@@ -64,13 +64,34 @@ def graph(namespace):
     ex.shutdown()
 
 
+def test_first_feedback_makes_a_hold_plan_at_the_measured_angle(graph):
+    planner, arm, ex = graph
+    arm.send_feedback(0.25, math.radians(75.0))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    ref = planner.plan.sample(3.0)
+    assert ref.pos == pytest.approx(math.radians(75.0), abs=2 * math.pi / 512 / 410)
+    assert ref.vel == 0.0 and planner.plan.start_time == pytest.approx(0.25, abs=1e-12)
+
+
+def test_goal_with_a_stamp_starts_at_that_time(graph):
+    planner, arm, ex = graph
+    arm.send_feedback(1.0, math.radians(60.0))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    goal = goal_msg([GoalPoint(math.radians(80.0), 2.0)])
+    goal.header.stamp.sec = 4
+    arm.goals.publish(goal)
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+    assert planner.plan.start_time == pytest.approx(4.0, abs=1e-12)
+    assert planner.plan.sample(6.0).pos == pytest.approx(math.radians(80.0), abs=1e-12)
+
+
 def test_first_goal_plans_from_the_measured_angle_and_a_late_subscriber_gets_it(graph):
     planner, arm, ex = graph
     phi0 = math.radians(60.0)
     arm.send_feedback(1.5, phi0)
     assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(90.0), 3.0)]))
-    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
     arm.listen()  # joins after the plan was published: transient local delivers it
     assert spin_until(ex, lambda: len(arm.plans) == 1, 5.0)
     knots = arm.plans[0]
@@ -91,12 +112,12 @@ def test_goal_mid_motion_blends_without_a_jump(graph):
     arm.send_feedback(0.0, math.radians(60.0))
     assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(120.0), 2.0)]))
-    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
     first = planner.plan
     arm.send_feedback(1.0, math.radians(90.0))
     spin_until(ex, lambda: planner._now_ns == 1_000_000_000, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(40.0), 1.5)]))
-    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+    assert spin_until(ex, lambda: planner.plans_published == 3, 5.0)
     before, after = first.sample(1.0), planner.plan.sample(1.0)
     assert after.pos == pytest.approx(before.pos, abs=1e-12)
     assert after.vel == pytest.approx(before.vel, abs=1e-12)
@@ -117,9 +138,9 @@ def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, rea
     arm.send_feedback(0.0, math.radians(60.0))
     assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(100.0), 2.0)]))
-    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
     running = planner.plan
     arm.goals.publish(goal_msg([point]))
     assert spin_until(ex, lambda: len(planner.rejected) == 1, 5.0)
     assert reason in planner.rejected[0]
-    assert planner.plan is running and planner.plans_published == 1
+    assert planner.plan is running and planner.plans_published == 2

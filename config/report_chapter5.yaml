@@ -1,0 +1,44 @@
+# The report's chapter-5 choice: feedback linearization + sliding-mode payload estimation,
+# Kp = diag(49, 16), Kd = diag(14, 8), lambda = (1, 0.1), the 10/(s+10) estimator filter
+# (a test keeps this file equal to mm_control.controller_config.report_chapter5_config()).
+# Two additions the report does not specify: a boundary layer on the relay and a nut
+# reference filter (see mm_control/controller_config.py).
+/**:
+  ros__parameters:
+    law: feedback_linearization
+    scheme: balancing_tracking
+    tracking:
+      gains:
+        kp: 49.0
+        kd: 14.0
+        lam: 1.0
+    balancing:
+      gains:
+        kp: 16.0
+        kd: 8.0
+        lam: 0.1
+      reference:
+        bandwidth: 10.0
+        max_speed: 0.45
+        max_accel: 5.0
+        nut_margin: 0.002
+    estimator:
+      kind: sliding_mode
+      mass_min: 0.35
+      mass_max: 2.0
+      sm_filter_bandwidth: 10.0
+      sm_switching_amplitude: 1.65
+      sm_boundary_layer: 500.0
+      ls_filter_bandwidth: 200.0
+      ls_initial_covariance: 10.0
+      ls_max_covariance: 10.0
+      ls_forgetting_time: 0.2
+      ls_reset_threshold: 1.0
+      ls_velocity_lag: 0.002
+    measurement:
+      velocity_source: back_emf
+      back_emf_filter_time_constant: 0.0
+      encoder_filter_time_constant: 0.003
+    initial_mass_estimate: 0.35
+    control_period: 0.001
+    counts_per_turn: 512

@@ -1,0 +1,57 @@
+"""``mm_balancing_controller``: the macro motor keeps the nut at the static balance point.
+
+Subscribes ``motors/feedback`` and ``payload/mass_estimate`` (the balance point is
+m_hat g l / (k r); until the first estimate arrives, ``initial_mass_estimate``). In the
+chapter-3 linear schemes where the macro tracks the link too, it also subscribes
+``trajectory``. Publishes ``macro_motor/voltage_command`` (one per feedback stamp) and
+``~/state``. Parameters: the ``ControllerConfig`` fields, as the tracking node.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from std_msgs.msg import Float64
+
+from mm_control.controller_node import ControllerNode
+from mm_control.measurement import Measurement
+from mm_msgs_py import topics
+from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.qos import qos_for
+
+
+class BalancingNode(ControllerNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("mm_balancing_controller", topics.MACRO_VOLTAGE_COMMAND, **kwargs)
+        self.law = self.pair.macro
+        self.mass_estimate = self.config.initial_mass_estimate
+        self.estimates_received = 0
+        self.create_subscription(
+            Float64, topics.MASS_ESTIMATE, self._on_mass_estimate, qos_for(topics.MASS_ESTIMATE)
+        )
+        if hasattr(self.law, "set_plan"):  # the macro tracks the link too (chapter 3)
+            self.follow_trajectory(self.law.set_plan)
+
+    def _on_mass_estimate(self, msg: Float64) -> None:
+        m = msg.data
+        if not math.isfinite(m) or m < 0.0:
+            self.get_logger().error(f"mass estimate {m!r} kg ignored", throttle_duration_sec=5.0)
+            return
+        self.mass_estimate = m
+        self.estimates_received += 1
+        self.law.set_mass_estimate(m)
+
+    def control(self, t: float, dt: float, measurement: Measurement) -> float:
+        return self.law.update(t, dt, measurement)
+
+    def law_state(self) -> Any:
+        return self.law.state
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(BalancingNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

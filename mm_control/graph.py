@@ -1,0 +1,223 @@
+"""The whole lockstep graph in one process on one executor: plant, planner, both controllers.
+
+    graph = LockstepGraph(chapter5_move(3.0), params_file="config/report_chapter5.yaml")
+    result = graph.run()          # a ClosedLoopResult, as the ROS-free closed loop gives
+
+Every node is the real one (``PlantNode``, ``PlannerNode``, ``TrackingNode``,
+``BalancingNode``) talking over real topics; the controllers take their parameters from a
+real parameter file. The scenario's timed events go in as a user would send them: goals are
+published on ``goal`` (header.stamp = the event time, sent ``GOAL_LEAD`` s of plant time ahead
+so the plan is in place when it starts) and payload changes are ``payload_mass`` parameter
+sets on the plant. The run is recorded in-process from the plant's per-sample hook (ground
+truth) and the tracking node's state, paired by stamp.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory
+
+from mm_control.balancing_node import BalancingNode
+from mm_control.closed_loop import ClosedLoopResult
+from mm_control.planner_node import PlannerNode
+from mm_control.scenarios import Scenario
+from mm_control.tracking_node import TrackingNode
+from mm_msgs_py import topics
+from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp
+from mm_msgs_py.qos import qos_for
+from mm_sim.plant import JointPlant
+from mm_sim.plant_node import PlantNode
+
+GOAL_LEAD = 0.05  # s of plant time between sending a goal and its start
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str) -> Executor:
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if kind == "single":
+        return SingleThreadedExecutor()
+    raise ValueError(f"executor {kind!r} is not one of {EXECUTORS}")
+
+
+class ScenarioDriver(Node):
+    """Sends a scenario's goals on the ``goal`` topic, as a user would."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("mm_scenario", **kwargs)
+        self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
+
+    def send(self, start: float, points: Sequence[GoalPoint]) -> None:
+        msg = goal_msg(list(points))
+        ns_to_stamp(round(start * 1e9), msg.header.stamp)
+        self.goals.publish(msg)
+
+
+class LockstepGraph:
+    """Plant + planner + tracking + balancing (+ extra nodes) for one scenario."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        params_file: str | None = None,
+        seed: int = 0,
+        namespace: str = "",
+        executor: str = "events",
+        plant_overrides: dict[str, Any] | None = None,
+        controller_overrides: dict[str, Any] | None = None,
+        extra_nodes: Sequence[Node] = (),
+    ) -> None:
+        self.scenario = scenario
+        init = scenario.initial
+        plant_params = {
+            "payload_mass": init.payload_mass,
+            "initial_link_angle": init.link_angle,
+            "initial_nut_position": init.nut_position,
+            "duration": scenario.duration,
+            "seed": seed,
+            "peer_timeout": 30.0,
+            **(plant_overrides or {}),
+        }
+        cli = ["--ros-args", "--params-file", params_file] if params_file else None
+        sim_time = [Parameter("use_sim_time", value=True)]
+        controller_params = sim_time + [
+            Parameter(k, value=v) for k, v in (controller_overrides or {}).items()
+        ]
+        ns = {"namespace": namespace} if namespace else {}
+        self.plant = PlantNode(
+            parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()], **ns
+        )
+        self.planner = PlannerNode(parameter_overrides=sim_time, **ns)
+        self.tracking = TrackingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
+        self.balancing = BalancingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
+        self.driver = ScenarioDriver(**ns)
+        self.nodes: list[Node] = [
+            self.plant,
+            self.planner,
+            self.tracking,
+            self.balancing,
+            self.driver,
+            *extra_nodes,
+        ]
+        self.executor = make_executor(executor)
+        for node in self.nodes:
+            self.executor.add_node(node)
+        self._goals = [(0.0, scenario.start_goal)] if scenario.start_goal else []
+        self._goals += list(scenario.goals)
+        self._payloads = sorted(scenario.payload_changes)
+        self._truth: list[tuple] = []
+        self._tracking_rows: dict[int, tuple[float, float]] = {}
+        self.plant.on_sample = self._on_sample
+        self.wall_time = 0.0
+
+    # --- events and recording (called by the plant before each sample) ----------------------
+    def _on_sample(self, plant: JointPlant) -> None:
+        t, period = plant.time, plant.period
+        while self._goals and t >= max(self._goals[0][0] - GOAL_LEAD, period) - 1e-9:
+            when, points = self._goals.pop(0)
+            goal = [GoalPoint(p.position, p.time_from_start, p.velocity) for p in points]
+            self.driver.send(max(when, t + period), goal)
+        while self._payloads and t >= self._payloads[0][0] - 1e-9:
+            mass = self._payloads.pop(0)[1]
+            result = self.plant.set_parameters([Parameter("payload_mass", value=mass)])[0]
+            if not result.successful:
+                raise ValueError(f"payload change to {mass} kg refused: {result.reason}")
+        g = plant.ground_truth
+        self._truth.append(
+            (
+                g.stamp_ns,
+                g.link_angle,
+                g.nut_position,
+                g.payload_mass,
+                g.micro_current,
+                g.macro_current,
+                g.micro_rate,
+                g.macro_rate,
+                g.nut_rate,
+            )
+        )
+        state = self.tracking.law.state  # after its answer to the previous sample
+        if state is not None:
+            self._tracking_rows[round(state.t * 1e9)] = (
+                state.reference,
+                state.mass_estimate,
+                state.voltage,
+                self.balancing.law.state.voltage if self.balancing.law.state else 0.0,
+            )
+
+    # --- running -------------------------------------------------------------------------------
+    def run(self, timeout: float = 600.0) -> ClosedLoopResult:
+        """Run the scenario to its end; the recorded arrays (samples answered by both)."""
+        wall0 = time.perf_counter()
+        deadline = time.monotonic() + timeout
+        while not self.plant.finished:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"scenario {self.scenario.name} did not finish in {timeout} s")
+            self.executor.spin_once(timeout_sec=0.1)
+        self.wall_time = time.perf_counter() - wall0
+        return self._result()
+
+    def shutdown(self) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+
+    def _result(self) -> ClosedLoopResult:
+        truth = np.array([row for row in self._truth if row[0] in self._tracking_rows])
+        trk = np.array([self._tracking_rows[int(ns)] for ns in truth[:, 0]])
+        p = self.plant.params
+        lk, amp = p.link, p.amplifier
+        balance_gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
+        currents = truth[:, 4:6]
+        torques = currents * np.array([p.micro.torque_constant, p.macro.torque_constant])
+        status = self.plant.plant
+        return ClosedLoopResult(
+            t=truth[:, 0] * 1e-9,
+            phi=truth[:, 1],
+            phi_d=trk[:, 0],
+            a=truth[:, 2],
+            a_balance_of_estimate=trk[:, 1] * balance_gain,
+            m_hat=trk[:, 1],
+            m_true=truth[:, 3],
+            voltages=trk[:, 2:4],
+            currents=currents,
+            speeds=truth[:, 6:8],
+            torques=torques,
+            nut_speed=truth[:, 8],
+            longest_surge=(
+                status.micro_amplifier.status.longest_run_above_continuous,
+                status.macro_amplifier.status.longest_run_above_continuous,
+            ),
+            rated_torque=(p.micro.rated_torque, p.macro.rated_torque),
+            rated_speed=(p.micro.rated_speed, p.macro.rated_speed),
+            max_voltage=amp.max_voltage,
+            continuous_current=amp.continuous_current,
+            surge_current=amp.surge_current,
+            surge_duration=amp.surge_duration,
+            wall_time=self.wall_time,
+        )
+
+
+def run_graph(scenario: Scenario, **kwargs: Any) -> ClosedLoopResult:
+    """Build, run and tear down a LockstepGraph (rclpy must be initialised)."""
+    if not rclpy.ok():
+        raise RuntimeError("rclpy is not initialised")
+    graph = LockstepGraph(scenario, **kwargs)
+    try:
+        return graph.run()
+    finally:
+        graph.shutdown()
+
+
+__all__ = ["EXECUTORS", "GOAL_LEAD", "LockstepGraph", "ScenarioDriver", "run_graph"]

@@ -1,0 +1,164 @@
+"""The controller nodes: parameter files, one answer per stamp, late plans, bad parameters."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from mm_control.balancing_node import BalancingNode  # noqa: E402
+from mm_control.controller_config import default_config, report_chapter5_config  # noqa: E402
+from mm_control.planner import ViaPoint, plan_cubic  # noqa: E402
+from mm_control.planner_node import plan_to_knots  # noqa: E402
+from mm_control.tracking_node import TrackingNode  # noqa: E402
+from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.messages import MotorFeedback  # noqa: E402
+from mm_msgs_py.qos import qos_for  # noqa: E402
+from mm_msgs_py.units import Transmission  # noqa: E402
+from mm_msgs_py.validation import ParameterError  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("ros")
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+def params_file(name: str) -> list[str]:
+    return ["--ros-args", "--params-file", str(CONFIG / name)]
+
+
+@pytest.mark.parametrize("node_class", [TrackingNode, BalancingNode])
+def test_built_in_defaults_equal_controllers_yaml_and_the_best_controller(namespace, node_class):
+    built_in = node_class(namespace=namespace)
+    from_file = node_class(namespace=namespace + "_f", cli_args=params_file("controllers.yaml"))
+    try:
+        assert built_in.config == default_config()
+        assert from_file.config == default_config()
+    finally:
+        built_in.destroy_node()
+        from_file.destroy_node()
+
+
+@pytest.mark.parametrize("node_class", [TrackingNode, BalancingNode])
+def test_report_chapter5_yaml_is_the_reports_controller(namespace, node_class):
+    node = node_class(namespace=namespace, cli_args=params_file("report_chapter5.yaml"))
+    try:
+        assert node.config == report_chapter5_config()
+        assert node.config.estimator.kind == "sliding_mode"
+        assert (node.config.tracking.gains.kp, node.config.tracking.gains.kd) == (49.0, 14.0)
+        assert (node.config.balancing.gains.kp, node.config.balancing.gains.kd) == (16.0, 8.0)
+        assert (node.config.tracking.gains.lam, node.config.balancing.gains.lam) == (1.0, 0.1)
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "fragment"),
+    [
+        ("tracking.gains.kp", -5.0, "kp"),
+        ("estimator.kind", "kalman", "kind"),
+        ("initial_mass_estimate", float("nan"), "initial_mass_estimate"),
+        ("measurement.velocity_source", "tachometer", "velocity_source"),
+        ("control_period", 0.0, "control_period"),
+    ],
+)
+def test_bad_parameters_are_refused_naming_the_parameter(namespace, name, value, fragment):
+    with pytest.raises(ParameterError, match=fragment):
+        TrackingNode(namespace=namespace, parameter_overrides=[Parameter(name, value=value)])
+
+
+class FakePlant(Node):
+    """Publishes feedback samples and counts the answers."""
+
+    def __init__(self, namespace: str) -> None:
+        super().__init__("fake_plant", namespace=namespace)
+        self.pub = self.create_publisher(
+            JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        self.micro: list[float] = []
+        self.mass: list[float] = []
+        self.create_subscription(
+            Float64,
+            topics.MICRO_VOLTAGE_COMMAND,
+            lambda m: self.micro.append(m.data),
+            qos_for(topics.MICRO_VOLTAGE_COMMAND),
+        )
+        self.create_subscription(
+            Float64,
+            topics.MASS_ESTIMATE,
+            lambda m: self.mass.append(m.data),
+            qos_for(topics.MASS_ESTIMATE),
+        )
+        self.traj = self.create_publisher(
+            JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
+        )
+
+    def sample(self, k: int, phi: float) -> None:
+        counts = Transmission().micro_counts(phi)
+        self.pub.publish(MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
+
+
+def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace):
+    tracking = TrackingNode(namespace=namespace)
+    plant = FakePlant(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(tracking)
+    ex.add_node(plant)
+    try:
+        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+        spin_until(ex, lambda: False, 0.3)
+        for k in (0, 1, 1, 2, 1, 3):  # a re-send of 1 and an out-of-order 1
+            plant.sample(k, math.radians(90.0))
+            spin_until(ex, lambda: False, 0.05)
+        assert spin_until(ex, lambda: len(plant.micro) == 4, 5.0)
+        spin_until(ex, lambda: False, 0.2)
+        assert len(plant.micro) == 4 and tracking.answered == 4
+        assert tracking.ignored_repeats == 2
+        assert len(plant.mass) == 4 and all(0.35 <= m <= 2.0 for m in plant.mass)
+        assert all(abs(v) <= 27.5 for v in plant.micro)
+    finally:
+        for node in (tracking, plant):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()
+
+
+def test_a_tracking_node_started_late_gets_the_latched_plan(namespace):
+    plant = FakePlant(namespace)
+    plan = plan_cubic(0.0, math.radians(60.0), 0.0, [ViaPoint(math.radians(90.0), 3.0)])
+    plant.traj.publish(plan_to_knots(plan).to_msg())
+    tracking = TrackingNode(namespace=namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(plant)
+    ex.add_node(tracking)
+    try:
+        assert spin_until(ex, lambda: tracking.plans_received == 1, 10.0)
+        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+        spin_until(ex, lambda: False, 0.3)
+        plant.sample(1500, math.radians(75.0))  # t = 1.5 s: the plan's middle
+        assert spin_until(ex, lambda: tracking.answered == 1, 5.0)
+        assert tracking.law.state.reference == pytest.approx(math.radians(75.0), abs=1e-12)
+    finally:
+        for node in (tracking, plant):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()
+
+
+def test_parameters_are_read_only_at_run_time(namespace):
+    node = BalancingNode(namespace=namespace)
+    try:
+        res = node.set_parameters([Parameter("balancing.gains.kp", value=1.0)])[0]
+        assert not res.successful and "read-only" in res.reason
+        assert node.config.balancing.gains.kp == 400.0
+    finally:
+        node.destroy_node()
