@@ -25,6 +25,8 @@ setup(
         "rosbags>=0.11.9,<0.12",
         "mcap>=1.2",
         "mcap-ros2-support>=0.5",
+        "control>=0.10",
+        "matplotlib>=3.7",
     ],
     extras_require={
         # A machine without a system ROS 2 install gets rclpy and the messages as wheels.

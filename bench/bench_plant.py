@@ -106,10 +106,11 @@ def node_tick_seconds(seconds: float) -> tuple[float, float]:
     return wall / ticks, seconds / wall
 
 
-def ping_pong_tick_seconds(ticks: int) -> float:
+def ping_pong_tick_seconds(ticks: int, executor: str = "single") -> float:
     """Wall seconds per tick of a bare JointState -> 2 x Float64 ping-pong, no physics."""
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+
+    from mm_control.graph import make_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
@@ -118,7 +119,7 @@ def ping_pong_tick_seconds(ticks: int) -> float:
 
     class Pinger(Node):
         def __init__(self) -> None:
-            super().__init__("pinger", namespace="/bench_pp")
+            super().__init__("pinger", namespace=f"/bench_pp_{executor}")
             self.pub = self.create_publisher(
                 JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
             )
@@ -148,7 +149,7 @@ def ping_pong_tick_seconds(ticks: int) -> float:
 
     class Ponger(Node):
         def __init__(self) -> None:
-            super().__init__("ponger", namespace="/bench_pp")
+            super().__init__("ponger", namespace=f"/bench_pp_{executor}")
             self.pubs = [
                 self.create_publisher(Float64, t, qos_for(t))
                 for t in (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND)
@@ -162,12 +163,12 @@ def ping_pong_tick_seconds(ticks: int) -> float:
                 p.publish(Float64(data=1.0))
 
     pinger, ponger = Pinger(), Ponger()
-    ex = SingleThreadedExecutor()
+    ex = make_executor(executor)
     ex.add_node(pinger)
     ex.add_node(ponger)
     while (
         pinger.pub.get_subscription_count() == 0
-        or pinger.count_publishers("/bench_pp/" + topics.MACRO_VOLTAGE_COMMAND) == 0
+        or pinger.count_publishers(f"/bench_pp_{executor}/" + topics.MACRO_VOLTAGE_COMMAND) == 0
     ):
         ex.spin_once(timeout_sec=0.01)
     time.sleep(0.5)  # let discovery settle both ways

@@ -10,21 +10,26 @@ Per control period k, at t_k = k T (what the lockstep ROS graph does, without th
     plant.step(V_m, V_M)
 
 Ground truth is read for the record only, never passed to a controller. ``ClosedLoopResult``
-holds the arrays (one row per sample) and the limit checks the scenarios assert.
+holds the arrays (one row per sample), the plans in force, and the limit checks the scenarios
+assert; its metric helpers are those of ``mm_control.metrics`` (shared with bag analysis:
+``mm_control.analysis.run_from_result`` turns a result into the ``RunData`` a bag gives). An
+``observer`` sees every period's messages (``LoopStep``), e.g. to write them to a bag.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from mm_control import metrics
 from mm_control.measurement import Measurement, MeasurementConfig, MeasurementProcessor
 from mm_control.planner import CubicPlan, PlannerLimits, ViaPoint, replan
+from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_sim.plant import JointPlant
 
 
@@ -38,6 +43,30 @@ class MicroLaw(Protocol):
 class MacroLaw(Protocol):
     def set_mass_estimate(self, m_hat: float) -> None: ...
     def update(self, t: float, dt: float, measurement: Measurement) -> float: ...
+
+
+@dataclass(frozen=True)
+class LoopStep:
+    """One period of ``run_closed_loop`` as the ROS graph would publish it (for an observer).
+
+    ``ground_truth`` and ``feedback`` are sample k (read before this period's events, as the
+    plant publishes them); the voltages, the published mass estimate and the laws' states are
+    the controllers' answers to it; ``new_plan`` is the plan set at this sample (the first one
+    at k = 0, then one per goal), with the goal's points in ``goal``.
+    """
+
+    k: int
+    t: float
+    feedback: MotorFeedback
+    ground_truth: GroundTruth
+    micro_voltage: float
+    macro_voltage: float
+    mass_estimate: float
+    micro_state: Any
+    macro_state: Any
+    new_plan: CubicPlan | None
+    goal: tuple[ViaPoint, ...] | None
+    plant: JointPlant
 
 
 @dataclass
@@ -66,6 +95,8 @@ class ClosedLoopResult:
     surge_duration: float
     wall_time: float = 0.0
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    # (time set [s], plan): the initial plan at t = 0, then one per goal
+    plans: list[tuple[float, CubicPlan]] = field(default_factory=list)
 
     @property
     def error(self) -> np.ndarray:
@@ -73,14 +104,13 @@ class ClosedLoopResult:
 
     def window(self, t0: float, t1: float) -> np.ndarray:
         """Boolean mask of samples with t0 <= t <= t1 (with half a period of slack)."""
-        h = 0.5 * (self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
-        return (self.t >= t0 - h) & (self.t <= t1 + h)
+        return metrics.window(self.t, t0, t1)
 
     def max_abs_error(self, t0: float, t1: float) -> float:
-        return float(np.max(np.abs(self.error[self.window(t0, t1)])))
+        return float(metrics.peak_abs(self.error, self.window(t0, t1)))
 
     def at(self, t: float) -> int:
-        return int(np.argmin(np.abs(self.t - t)))
+        return metrics.index_at(self.t, t)
 
     def settling_time(
         self,
@@ -91,26 +121,19 @@ class ClosedLoopResult:
         t_to: float | None = None,
     ) -> float:
         """Time after t_from from which |signal - target| <= tol up to t_to (inf if never)."""
-        idx = np.nonzero(self.window(t_from, self.t[-1] if t_to is None else t_to))[0]
-        target_arr = np.broadcast_to(np.asarray(target, dtype=float), signal.shape)
-        bad = idx[np.abs(signal[idx] - target_arr[idx]) > tol]
-        if len(bad) == 0:
-            return 0.0
-        if bad[-1] == idx[-1]:
-            return math.inf
-        return float(self.t[bad[-1] + 1] - t_from)
+        return metrics.settling_time(self.t, signal, target, tol, t_from, t_to)
 
     def rms_torque(self, t0: float | None = None, t1: float | None = None) -> tuple[float, float]:
         mask = self.window(self.t[0] if t0 is None else t0, self.t[-1] if t1 is None else t1)
-        rms = np.sqrt(np.mean(self.torques[mask] ** 2, axis=0))
+        rms = metrics.rms(self.torques, mask)
         return float(rms[0]), float(rms[1])
 
     def limit_report(self) -> dict[str, float]:
         """Peaks and RMS next to the hardware limits (report table 5-3, section 2-3-1)."""
-        pk_v = np.max(np.abs(self.voltages), axis=0)
-        pk_i = np.max(np.abs(self.currents), axis=0)
-        pk_w = np.max(np.abs(self.speeds), axis=0)
-        pk_tau = np.max(np.abs(self.torques), axis=0)
+        pk_v = metrics.peak_abs(self.voltages)
+        pk_i = metrics.peak_abs(self.currents)
+        pk_w = metrics.peak_abs(self.speeds)
+        pk_tau = metrics.peak_abs(self.torques)
         rms = self.rms_torque()
         return {
             "micro_peak_voltage": float(pk_v[0]),
@@ -125,7 +148,7 @@ class ClosedLoopResult:
             "macro_peak_torque": float(pk_tau[1]),
             "micro_rms_torque": rms[0],
             "macro_rms_torque": rms[1],
-            "max_nut_speed": float(np.max(np.abs(self.nut_speed))),
+            "max_nut_speed": float(metrics.peak_abs(self.nut_speed)),
         }
 
     def limit_violations(self, peak_torque_factor: float = 4.0) -> list[str]:
@@ -157,8 +180,12 @@ def run_closed_loop(
     payload_changes: Sequence[tuple[float, float]] = (),
     goals: Sequence[tuple[float, Sequence[ViaPoint]]] = (),
     limits: PlannerLimits | None = None,
+    observer: Callable[[LoopStep], None] | None = None,
 ) -> ClosedLoopResult:
-    """Run ``duration`` seconds at the plant's period; return the recorded arrays."""
+    """Run ``duration`` seconds at the plant's period; return the recorded arrays.
+
+    ``observer`` (optional) is called once per period with that period's ``LoopStep``.
+    """
     wall0 = time.perf_counter()
     p = plant.params
     dt = plant.period
@@ -170,11 +197,13 @@ def run_closed_loop(
     if macro_plan is not None:
         macro_plan(plan)
     current_plan = plan
+    plans: list[tuple[float, CubicPlan]] = [(plant.time, plan)]
     pending_payload = sorted(payload_changes)
     pending_goals = sorted(goals, key=lambda g: g[0])
     lk = p.link
     balance_gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
     rec = np.zeros((n_steps, 16))
+    amp_rec = np.zeros((n_steps, 4))  # applied V_m, V_M (period ending at k); current limits
     published_mass = micro.mass_estimate
     sliding = np.zeros(n_steps)
     estimator_signal = np.zeros(n_steps)
@@ -184,11 +213,15 @@ def run_closed_loop(
         gt = plant.ground_truth
         while pending_payload and pending_payload[0][0] <= t + 1e-9:
             plant.set_payload_mass(pending_payload.pop(0)[1])
+        new_plan, goal = (plan, None) if k == 0 else (None, None)
         while pending_goals and pending_goals[0][0] <= t + 1e-9:
-            current_plan = replan(current_plan, t, pending_goals.pop(0)[1], limits)
+            goal = tuple(pending_goals.pop(0)[1])
+            current_plan = replan(current_plan, t, goal, limits)
             micro.set_plan(current_plan)
             if macro_plan is not None:
                 macro_plan(current_plan)
+            new_plan = current_plan
+            plans.append((t, current_plan))
         m_micro = proc_micro.update(t, dt, fb)
         m_macro = proc_macro.update(t, dt, fb)
         macro.set_mass_estimate(published_mass)
@@ -217,6 +250,29 @@ def run_closed_loop(
             kI * gt.macro_current,
             gt.nut_rate,
         )
+        amp_rec[k] = (
+            gt.micro_voltage_applied,
+            gt.macro_voltage_applied,
+            gt.micro_current_limit,
+            gt.macro_current_limit,
+        )
+        if observer is not None:
+            observer(
+                LoopStep(
+                    k,
+                    t,
+                    fb,
+                    gt,
+                    v_m,
+                    v_M,
+                    published_mass,
+                    state,
+                    getattr(macro, "state", None),
+                    new_plan,
+                    goal,
+                    plant,
+                )
+            )
         if k < n_steps - 1:
             plant.step(v_m, v_M)
     amp = p.amplifier
@@ -244,5 +300,11 @@ def run_closed_loop(
         surge_current=amp.surge_current,
         surge_duration=amp.surge_duration,
         wall_time=time.perf_counter() - wall0,
-        extras={"sliding": sliding, "estimator_signal": estimator_signal},
+        extras={
+            "sliding": sliding,
+            "estimator_signal": estimator_signal,
+            "applied_voltages": amp_rec[:, 0:2],
+            "current_limits": amp_rec[:, 2:4],
+        },
+        plans=plans,
     )

@@ -148,6 +148,7 @@ class ControllerNode(Node):
         if names:
             state = self._state_msg
             ns_to_stamp(fb.stamp_ns, state.header.stamp)
-            state.name = list(names)
+            if len(state.name) != len(names):  # the names do not change: set them once
+                state.name = list(names)
             state.position = [float(v) for v in values]
             self._state_pub.publish(state)

@@ -8,10 +8,11 @@ header.stamp = the plan's start, knots with positions, velocities, accelerations
 
 A goal's plan starts at its header.stamp when that is set (non-zero, as ros2_control's
 trajectory controllers read it: "start at this time"; a time in the past means now) and
-otherwise at its receipt: the stamp of the newest feedback sample, i.e. the plant's clock,
-which is the node clock under ``use_sim_time`` in lockstep and the wall clock in real time.
-The first feedback sample makes a plan that holds the measured link angle (published, so the
-tracking node holds it too). A new goal starts from the reference of the present plan at the
+otherwise at its receipt on the node clock (sim time under ``use_sim_time`` in lockstep, the
+wall clock in real time; never earlier than the first feedback sample). The first feedback
+sample makes a plan that holds the measured link angle (published, so the tracking node holds
+it too); after it the node needs no more feedback and drops that subscription, which saves
+one delivery per control period. A new goal starts from the reference of the present plan at the
 start time, so it blends without a jump. A goal outside the link range, with a non-positive
 duration or non-increasing times, or before any feedback, is rejected with a logged reason,
 and the running plan continues.
@@ -84,12 +85,12 @@ class PlannerNode(Node):
         self.plan: CubicPlan | None = None
         self.plans_published = 0
         self.rejected: list[str] = []
-        self._now_ns: int | None = None
+        self._first_feedback_ns: int | None = None
         self._measured_phi: float | None = None
         self._pub = self.create_publisher(
             JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
         )
-        self.create_subscription(
+        self._feedback_sub = self.create_subscription(
             JointState, topics.MOTOR_FEEDBACK, self._on_feedback, qos_for(topics.MOTOR_FEEDBACK)
         )
         self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
@@ -100,15 +101,15 @@ class PlannerNode(Node):
         except MessageFormatError as err:
             self.get_logger().error(f"bad feedback: {err}", throttle_duration_sec=5.0)
             return
-        self._now_ns = fb.stamp_ns
+        self._first_feedback_ns = fb.stamp_ns
         self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)
         if self.plan is None:
             self._publish(CubicPlan.hold(fb.stamp_ns * 1e-9, self._measured_phi))
+        self.destroy_subscription(self._feedback_sub)
 
     def now_s(self) -> float:
-        if self._now_ns is not None:
-            return self._now_ns * 1e-9
-        return self.get_clock().now().nanoseconds * 1e-9
+        now_ns = self.get_clock().now().nanoseconds
+        return max(now_ns, self._first_feedback_ns or 0) * 1e-9
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         start = max(self.now_s(), stamp_to_ns(msg.header.stamp) * 1e-9)

@@ -10,13 +10,21 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from ros_helpers import spin_until  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from mm_control.planner_node import PlannerNode, knots_to_plan  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
-from mm_msgs_py.messages import GoalPoint, MotorFeedback, TrajectoryKnots, goal_msg  # noqa: E402
+from mm_msgs_py.messages import (  # noqa: E402
+    GoalPoint,
+    MotorFeedback,
+    TrajectoryKnots,
+    goal_msg,
+    ns_to_stamp,
+)
 from mm_msgs_py.qos import qos_for  # noqa: E402
 from mm_msgs_py.units import Transmission  # noqa: E402
 
@@ -33,6 +41,7 @@ class FakeArm(Node):
         )
         self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
         self.plans: list[TrajectoryKnots] = []
+        self.clock = self.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK))
 
     def listen(self) -> None:
         """Subscribe to the latched trajectory (possibly after it was published)."""
@@ -43,14 +52,24 @@ class FakeArm(Node):
             qos_for(topics.TRAJECTORY),
         )
 
+    def send_clock(self, t: float) -> None:
+        msg = Clock()
+        ns_to_stamp(round(t * 1e9), msg.clock)
+        self.clock.publish(msg)
+
     def send_feedback(self, t: float, phi: float) -> None:
+        self.send_clock(t)
         counts = Transmission().micro_counts(phi)
-        self.feedback.publish(MotorFeedback(round(t * 1e9), counts, 0, 0.0, 0.0, 0.0, 0.0).to_msg())
+        self.feedback.publish(
+            MotorFeedback(round(t * 1e9), counts, 0, 0.0, 0.0, 0.0, 0.0).to_msg()
+        )
 
 
 @pytest.fixture
 def graph(namespace):
-    planner = PlannerNode(namespace=namespace)
+    planner = PlannerNode(
+        namespace=namespace, parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
     arm = FakeArm(namespace)
     ex = SingleThreadedExecutor()
     ex.add_node(planner)
@@ -104,7 +123,9 @@ def test_first_goal_plans_from_the_measured_angle_and_a_late_subscriber_gets_it(
     mid = plan.sample(1.5 + 1.5)
     assert mid.pos == pytest.approx((knots.positions[0] + knots.positions[1]) / 2, abs=1e-12)
     # cubic with rest ends: peak speed 1.5 * distance / duration at the middle
-    assert mid.vel == pytest.approx(1.5 * (knots.positions[1] - knots.positions[0]) / 3.0, rel=1e-9)
+    assert mid.vel == pytest.approx(
+        1.5 * (knots.positions[1] - knots.positions[0]) / 3.0, rel=1e-9
+    )
 
 
 def test_goal_mid_motion_blends_without_a_jump(graph):
@@ -114,8 +135,8 @@ def test_goal_mid_motion_blends_without_a_jump(graph):
     arm.goals.publish(goal_msg([GoalPoint(math.radians(120.0), 2.0)]))
     assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
     first = planner.plan
-    arm.send_feedback(1.0, math.radians(90.0))
-    spin_until(ex, lambda: planner._now_ns == 1_000_000_000, 5.0)
+    arm.send_clock(1.0)
+    assert spin_until(ex, lambda: planner.get_clock().now().nanoseconds == 1_000_000_000, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(40.0), 1.5)]))
     assert spin_until(ex, lambda: planner.plans_published == 3, 5.0)
     before, after = first.sample(1.0), planner.plan.sample(1.0)

@@ -1,0 +1,384 @@
+"""Write an in-memory closed-loop run as the bag the ROS graph's recorder would write (no ROS).
+
+    write_run_bag(path, scenario, config)  ->  ClosedLoopResult
+
+runs ``scenarios.run_scenario``-equivalent closed loop and, through its observer, writes every
+period's messages with the rosbags typestore of ROS 2 Kilted (CDR) into a rosbag2 bag
+(``Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)``): the topics, types, stamps and
+log times of the graph in lockstep (log time = sim time of the sample, as the recorder's):
+
+    /clock, plant/ground_truth, plant/diagnostics (10 Hz), motors/feedback,
+    goal + trajectory (when a goal is planned), payload/mass_estimate,
+    micro_motor/voltage_command, mm_tracking_controller/state,
+    macro_motor/voltage_command, mm_balancing_controller/state
+
+all under ``namespace`` except /clock. It exists so that bag analysis can be tested against the
+in-memory run it came from, and benchmarked on large bags, without starting ROS; the recorder
+(``mm_msgs_py.recorder``) is the real path. ``python -m mm_control.bag_synth`` writes one and
+times ``analysis.load_run`` + ``analyze`` on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import numbers
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from mm_control.closed_loop import ClosedLoopResult, LoopStep, run_closed_loop
+from mm_control.controller_config import ControllerConfig, build_controllers, default_config
+from mm_control.planner import CubicPlan, ViaPoint
+from mm_control.scenarios import DEG, Scenario, balance_point, pick_and_place
+from mm_msgs_py import topics
+from mm_msgs_py.messages import FEEDBACK_NAMES, GROUND_TRUTH_NAMES
+from mm_sim.params import InitialConditions, PlantParams
+from mm_sim.plant import JointPlant
+
+TRACKING_STATE = "mm_tracking_controller/state"
+BALANCING_STATE = "mm_balancing_controller/state"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+FLOAT64 = "std_msgs/msg/Float64"
+TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+DIAGNOSTIC_PERIOD = 0.1  # s of plant time, as mm_plant
+
+
+def state_signals(state: Any) -> tuple[list[str], list[float]]:
+    """(names, values) of a law state's numeric fields (what ``ControllerNode`` publishes)."""
+    if state is None:
+        return [], []
+    pairs = [
+        (f.name, getattr(state, f.name))
+        for f in dataclasses.fields(state)
+        if isinstance(getattr(state, f.name), numbers.Real)
+    ]
+    return [n for n, _ in pairs], [float(v) for _, v in pairs]
+
+
+class RunBagWriter:
+    """Observer for ``run_closed_loop`` that writes each ``LoopStep`` as the graph's messages."""
+
+    def __init__(self, path: str | Path, namespace: str = "", typestore: Any = None) -> None:
+        self.ts = typestore or get_typestore(Stores.ROS2_KILTED)
+        t = self.ts.types
+        self._Time = t["builtin_interfaces/msg/Time"]
+        self._Duration = t["builtin_interfaces/msg/Duration"]
+        self._Header = t["std_msgs/msg/Header"]
+        self._JointState = t[JOINT_STATE]
+        self._Float64 = t[FLOAT64]
+        self._Clock = t["rosgraph_msgs/msg/Clock"]
+        self._Traj = t[TRAJECTORY]
+        self._Point = t["trajectory_msgs/msg/JointTrajectoryPoint"]
+        self._DiagArray = t["diagnostic_msgs/msg/DiagnosticArray"]
+        self._DiagStatus = t["diagnostic_msgs/msg/DiagnosticStatus"]
+        self._KeyValue = t["diagnostic_msgs/msg/KeyValue"]
+        ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        self.namespace = ns
+        self.writer = Writer(Path(path), version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self._conns: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self._diag_every: int | None = None
+
+    # --- plumbing ------------------------------------------------------------------------
+    def topic(self, name: str) -> str:
+        return name if name.startswith("/") else f"{self.namespace}/{name}"
+
+    def write(self, name: str, msgtype: str, log_ns: int, msg: Any) -> None:
+        topic = self.topic(name)
+        conn = self._conns.get(topic)
+        if conn is None:
+            conn = self.writer.add_connection(topic, msgtype, typestore=self.ts)
+            self._conns[topic] = conn
+            self.counts[topic] = 0
+        self.writer.write(conn, log_ns, self.ts.serialize_cdr(msg, msgtype))
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        self.writer.close()
+
+    def _time(self, ns: int) -> Any:
+        sec, nsec = divmod(int(ns), 1_000_000_000)
+        return self._Time(sec=sec, nanosec=nsec)
+
+    def _duration(self, seconds: float) -> Any:
+        sec, nsec = divmod(round(seconds * 1e9), 1_000_000_000)
+        return self._Duration(sec=sec, nanosec=nsec)
+
+    def _header(self, ns: int) -> Any:
+        return self._Header(stamp=self._time(ns), frame_id="")
+
+    def _joint_state(self, ns: int, names: Any, pos: Any, vel: Any = (), eff: Any = ()) -> Any:
+        return self._JointState(
+            header=self._header(ns),
+            name=list(names),
+            position=np.asarray(pos, dtype=np.float64),
+            velocity=np.asarray(vel, dtype=np.float64),
+            effort=np.asarray(eff, dtype=np.float64),
+        )
+
+    # --- one period ----------------------------------------------------------------------
+    def __call__(self, step: LoopStep) -> None:
+        gt, fb = step.ground_truth, step.feedback
+        ns = gt.stamp_ns  # lockstep: the log time of everything in this period
+        w = self.write
+        w(topics.CLOCK, "rosgraph_msgs/msg/Clock", ns, self._Clock(clock=self._time(ns)))
+        w(
+            topics.GROUND_TRUTH,
+            JOINT_STATE,
+            ns,
+            self._joint_state(
+                ns,
+                GROUND_TRUTH_NAMES,
+                [
+                    gt.link_angle,
+                    gt.nut_position,
+                    gt.micro_angle,
+                    gt.macro_angle,
+                    gt.payload_mass,
+                    gt.micro_voltage_applied,
+                    gt.macro_voltage_applied,
+                ],
+                [
+                    gt.link_rate,
+                    gt.nut_rate,
+                    gt.micro_rate,
+                    gt.macro_rate,
+                    0.0,
+                    gt.micro_voltage_command,
+                    gt.macro_voltage_command,
+                ],
+                [
+                    gt.micro_link_torque,
+                    gt.spring_force_on_nut,
+                    gt.micro_current,
+                    gt.macro_current,
+                    0.0,
+                    gt.micro_current_limit,
+                    gt.macro_current_limit,
+                ],
+            ),
+        )
+        if self._diag_every is None:
+            self._diag_every = max(1, round(DIAGNOSTIC_PERIOD / step.plant.period))
+        if step.plant.step_index % self._diag_every == 0:
+            w(
+                topics.DIAGNOSTICS,
+                "diagnostic_msgs/msg/DiagnosticArray",
+                ns,
+                self._diagnostics(step.plant, ns),
+            )
+        w(
+            topics.MOTOR_FEEDBACK,
+            JOINT_STATE,
+            ns,
+            self._joint_state(
+                ns,
+                FEEDBACK_NAMES,
+                [float(fb.micro_counts), float(fb.macro_counts)],
+                [fb.micro_velocity, fb.macro_velocity],
+                [fb.micro_current, fb.macro_current],
+            ),
+        )
+        plan = step.new_plan
+        if plan is not None and (step.goal is not None or len(plan.knots) > 1):
+            if step.goal is not None:
+                w(topics.GOAL, TRAJECTORY, ns, self._goal(step.goal))
+            w(topics.TRAJECTORY, TRAJECTORY, ns, self._trajectory(plan))
+        w(topics.MASS_ESTIMATE, FLOAT64, ns, self._Float64(data=float(step.mass_estimate)))
+        w(topics.MICRO_VOLTAGE_COMMAND, FLOAT64, ns, self._Float64(data=float(step.micro_voltage)))
+        names, values = state_signals(step.micro_state)
+        if names:
+            w(TRACKING_STATE, JOINT_STATE, ns, self._joint_state(ns, names, values))
+        w(topics.MACRO_VOLTAGE_COMMAND, FLOAT64, ns, self._Float64(data=float(step.macro_voltage)))
+        names, values = state_signals(step.macro_state)
+        if names:
+            w(BALANCING_STATE, JOINT_STATE, ns, self._joint_state(ns, names, values))
+
+    def _goal(self, points: tuple[ViaPoint, ...]) -> Any:
+        msg = self._Traj(header=self._header(0), joint_names=[topics.LINK_JOINT], points=[])
+        for p in points:
+            vel = [] if p.velocity is None else [float(p.velocity)]
+            msg.points.append(
+                self._Point(
+                    positions=np.array([p.position]),
+                    velocities=np.array(vel, dtype=np.float64),
+                    accelerations=np.array([], dtype=np.float64),
+                    effort=np.array([], dtype=np.float64),
+                    time_from_start=self._duration(p.time_from_start),
+                )
+            )
+        return msg
+
+    def _trajectory(self, plan: CubicPlan) -> Any:
+        """As ``planner_node.plan_to_knots(plan).to_msg()``."""
+        start = plan.knots[0].t
+        msg = self._Traj(
+            header=self._header(round(start * 1e9)), joint_names=[topics.LINK_JOINT], points=[]
+        )
+        for k in plan.knots:
+            msg.points.append(
+                self._Point(
+                    positions=np.array([k.pos]),
+                    velocities=np.array([k.vel]),
+                    accelerations=np.array([k.acc]),
+                    effort=np.array([], dtype=np.float64),
+                    time_from_start=self._duration(k.t - start),
+                )
+            )
+        return msg
+
+    def _diagnostics(self, plant: JointPlant, ns: int) -> Any:
+        """The amplifier, rating and hard-stop statuses ``mm_plant`` publishes."""
+        DS, status = self._DiagStatus, plant.status
+        out = []
+        for label, amp, rating in (
+            ("micro", plant.micro_amplifier, status.micro),
+            ("macro", plant.macro_amplifier, status.macro),
+        ):
+            s = amp.status
+            warn = s.current_limit < amp.params.surge_current or s.invalid_commands
+            out.append(
+                self._status(
+                    f"mm_plant: {label} amplifier",
+                    DS.WARN if warn else DS.OK,
+                    "current limit / clamp / invalid",
+                    current_limit_A=s.current_limit,
+                    surge_budget_s=s.surge_budget,
+                    current_limited_periods=s.current_limited_periods,
+                    clamped_commands=s.clamped_commands,
+                    invalid_commands=s.invalid_commands,
+                    longest_run_above_continuous_s=s.longest_run_above_continuous,
+                )
+            )
+            over = rating.time_over_speed > 0 or rating.time_over_torque > 0
+            out.append(
+                self._status(
+                    f"mm_plant: {label} motor ratings",
+                    DS.WARN if over else DS.OK,
+                    "rated speed / continuous torque exceeded" if over else "within ratings",
+                    peak_speed_rad_s=rating.peak_speed,
+                    rated_speed_rad_s=rating.rated_speed,
+                    time_over_speed_s=rating.time_over_speed,
+                    peak_torque_Nm=rating.peak_torque,
+                    rms_torque_Nm=rating.rms_torque,
+                    rated_torque_Nm=rating.rated_torque,
+                    time_over_torque_s=rating.time_over_torque,
+                )
+            )
+        c = status.contacts
+        contact = c.link_contact or c.nut_contact
+        out.append(
+            self._status(
+                "mm_plant: hard stops",
+                DS.WARN if contact else DS.OK,
+                "in contact" if contact else "free",
+                link_contact=c.link_contact,
+                nut_contact=c.nut_contact,
+                link_contact_time_s=c.link_contact_time,
+                nut_contact_time_s=c.nut_contact_time,
+            )
+        )
+        return self._DiagArray(header=self._header(ns), status=out)
+
+    def _status(self, name: str, level: int, message: str, **values: Any) -> Any:
+        return self._DiagStatus(
+            level=level,
+            name=name,
+            message=message,
+            hardware_id="mm_arm",
+            values=[
+                self._KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+                for k, v in values.items()
+            ],
+        )
+
+
+def write_run_bag(
+    path: str | Path,
+    scenario: Scenario,
+    config: ControllerConfig | None = None,
+    *,
+    seed: int = 0,
+    namespace: str = "",
+    plant_params: PlantParams | None = None,
+) -> ClosedLoopResult:
+    """Run ``scenario`` (as ``scenarios.run_scenario``) and write its messages to a bag at
+    ``path`` (must not exist). Returns the in-memory result of the same run."""
+    config = config or default_config()
+    params = plant_params or PlantParams(electrical_model="inductive")
+    plant = JointPlant(params, scenario.initial, seed=seed)
+    pair = build_controllers(config, params)
+    writer = RunBagWriter(path, namespace)
+    try:
+        result = run_closed_loop(
+            plant,
+            scenario.initial_plan(),
+            pair.micro,
+            pair.macro,
+            scenario.duration,
+            measurement=config.measurement,
+            payload_changes=scenario.payload_changes,
+            goals=scenario.goals,
+            observer=writer,
+        )
+    finally:
+        writer.close()
+    return result
+
+
+def repeated_pick_and_place(cycles: int) -> Scenario:
+    """``pick_and_place`` repeated: per 11 s cycle pick 2 kg, move to 40 deg, place, move to
+    140 deg (then back via 40 deg in the next cycle). For long synthetic bags."""
+    base = pick_and_place()
+    goals, changes = [], []
+    for c in range(cycles):
+        t0 = 11.0 * c
+        goals += [(t0 + 3.0, (ViaPoint(40 * DEG, 1.5),)), (t0 + 8.5, (ViaPoint(140 * DEG, 1.5),))]
+        changes += [(t0 + 1.0, 2.0), (t0 + 6.5, 0.35)]
+    return Scenario(
+        name=f"pick_and_place_x{cycles}",
+        initial=InitialConditions(
+            link_angle=90 * DEG, nut_position=balance_point(0.35), payload_mass=0.35
+        ),
+        start_goal=(),
+        duration=11.0 * cycles + 1.0,
+        goals=tuple(goals),
+        payload_changes=tuple(changes),
+        phases=base.phases if cycles == 1 else (),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write a synthetic bag and time its analysis (analysis time per million messages)."""
+    from mm_control import analysis
+
+    ap = argparse.ArgumentParser(prog="python -m mm_control.bag_synth", description=main.__doc__)
+    ap.add_argument("bag", help="bag directory to write (must not exist)")
+    ap.add_argument("--cycles", type=int, default=1, help="pick-and-place cycles (11 s each)")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    write_run_bag(args.bag, repeated_pick_and_place(args.cycles))
+    t1 = time.perf_counter()
+    run = analysis.load_run(args.bag)
+    t2 = time.perf_counter()
+    analysis.analyze(run)
+    t3 = time.perf_counter()
+    n = sum(run.message_counts.values())
+    per_m = 1e6 / n
+    print(
+        f"wrote {n} messages in {t1 - t0:.2f} s; load_run {t2 - t1:.2f} s, analyze "
+        f"{t3 - t2:.2f} s: {(t3 - t1) * per_m:.2f} s per million messages "
+        f"(load {(t2 - t1) * per_m:.2f} s, analyze {(t3 - t2) * per_m:.2f} s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
