@@ -15,6 +15,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
     ],
     package_data={"mm_sim": ["py.typed"], "mm_control": ["py.typed"], "mm_msgs_py": ["py.typed"]},
     python_requires=">=3.10",
@@ -48,6 +49,7 @@ setup(
             "mm_planner = mm_control.planner_node:main",
             "mm_tracking_controller = mm_control.tracking_node:main",
             "mm_balancing_controller = mm_control.balancing_node:main",
+            "mm_arm = mm_control.cli:main",
         ],
     },
 )

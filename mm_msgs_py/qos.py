@@ -52,6 +52,8 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     topics.DIAGNOSTICS: EVENT_QOS,
     topics.GOAL: EVENT_QOS,
     topics.TRAJECTORY: LATCHED_QOS,
+    topics.TRACKING_STATE: STREAM_QOS,
+    topics.BALANCING_STATE: STREAM_QOS,
 }
 
 

@@ -11,6 +11,11 @@
 | payload/mass_estimate         | std_msgs/msg/Float64 [kg]      | tracking -> balancing   |
 | plant/ground_truth            | sensor_msgs/msg/JointState     | plant -> recorder/tests |
 | plant/diagnostics             | diagnostic_msgs/msg/DiagnosticArray | plant -> anyone    |
+| mm_tracking_controller/state  | sensor_msgs/msg/JointState     | tracking -> analysis    |
+| mm_balancing_controller/state | sensor_msgs/msg/JointState     | balancing -> analysis   |
+
+The two state topics are each controller's ``~/state`` (name = signal names, position =
+values, stamp = the feedback sample answered).
 """
 
 from __future__ import annotations
@@ -27,6 +32,9 @@ TRAJECTORY = "trajectory"
 MASS_ESTIMATE = "payload/mass_estimate"
 GROUND_TRUTH = "plant/ground_truth"
 DIAGNOSTICS = "plant/diagnostics"
+# The controllers' internal state ("~/state" of each node, resolved under its node name).
+TRACKING_STATE = "mm_tracking_controller/state"
+BALANCING_STATE = "mm_balancing_controller/state"
 
 # Joint and motor names used in JointState / JointTrajectory messages.
 MICRO_MOTOR = "micro_motor"
@@ -45,6 +53,8 @@ TOPIC_TYPES: dict[str, str] = {
     MASS_ESTIMATE: "std_msgs/msg/Float64",
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    TRACKING_STATE: "sensor_msgs/msg/JointState",
+    BALANCING_STATE: "sensor_msgs/msg/JointState",
 }
 
 

@@ -1,0 +1,168 @@
+"""``mm_arm``: the umbrella command.
+
+    mm_arm run [SCENARIO.yaml] [-o OUT_DIR] [--realtime] [--no-record] [--no-plots]
+    mm_arm analyze BAG [--json OUT] [--plots DIR]
+    mm_arm compare BAG_A BAG_B [--plots DIR]
+    mm_arm repair BAG
+
+``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
+controllers and the recorder in one process on one executor, lockstep, faster than real
+time, with a progress line (plant time / end time, real-time factor); then prints the analysis
+summary and writes the bag (OUT_DIR/bag) and the plots (OUT_DIR/plots). ``--realtime`` runs the
+same nodes as separate processes on the wall clock instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from mm_control.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
+
+DEFAULT_SCENARIO = "scenarios/pick_and_place.yaml"
+
+
+def _progress(spec: ScenarioSpec, t: float, wall: float, done: bool = False) -> None:
+    end = spec.scenario.duration
+    width = 30
+    filled = int(width * min(t / end, 1.0)) if end > 0 else width
+    rtf = t / wall if wall > 0 else 0.0
+    line = f"\r[{'#' * filled}{'.' * (width - filled)}] {t:6.2f} / {end:.2f} s  {rtf:5.2f}x RT"
+    sys.stderr.write(line + ("\n" if done else ""))
+    sys.stderr.flush()
+
+
+def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str) -> Path | None:
+    """Run one scenario in-process; return the bag directory (None without recording)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from mm_control.graph import LockstepGraph
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init()
+    bag = out_dir / "bag" if record else None
+    try:
+        extra = []
+        if bag is not None:
+            from mm_msgs_py.recorder_node import RecorderNode
+
+            params = [Parameter("output", value=str(bag)), Parameter("use_sim_time", value=True)]
+            if spec.record.topics:
+                params.append(Parameter("topics", value=list(spec.record.topics)))
+            if spec.record.topic_regex:
+                params.append(Parameter("topic_regex", value=spec.record.topic_regex))
+            extra.append(RecorderNode(parameter_overrides=params))
+        graph = LockstepGraph(
+            spec.scenario,
+            params_file=str(spec.controller_config),
+            seed=spec.seed,
+            executor=executor,
+            plant_overrides=spec.plant_overrides,
+            extra_nodes=extra,
+        )
+        wall0, last = time.perf_counter(), 0.0
+        plant = graph.plant
+        try:
+            while not plant.finished:
+                graph.executor.spin_once(timeout_sec=0.1)
+                now = time.perf_counter()
+                if now - last > 0.25:
+                    last = now
+                    _progress(spec, plant.plant.time, now - wall0)
+            _progress(spec, plant.plant.time, time.perf_counter() - wall0, done=True)
+            for _ in range(20):  # let the last samples reach the recorder
+                graph.executor.spin_once(timeout_sec=0.01)
+        finally:
+            graph.shutdown()  # closes the bag
+    finally:
+        rclpy.try_shutdown()
+    return bag
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    path = Path(args.scenario) if args.scenario else config_dir() / DEFAULT_SCENARIO
+    try:
+        spec = load_scenario(path)
+    except ScenarioError as err:
+        print(f"mm_arm run: {err}", file=sys.stderr)
+        return 2
+    stamp = time.strftime("%Y%m%d_%H%M%S")
+    out_dir = (
+        Path(args.output) if args.output else Path("results") / f"{spec.scenario.name}_{stamp}"
+    )
+    if args.realtime:
+        from mm_control.realtime import run_realtime
+
+        bag = run_realtime(spec, out_dir, record=not args.no_record)
+    else:
+        if (out_dir / "bag").exists():
+            print(f"mm_arm run: {out_dir / 'bag'} exists; choose another -o", file=sys.stderr)
+            return 2
+        out_dir.mkdir(parents=True, exist_ok=True)
+        bag = run_lockstep(spec, out_dir, record=not args.no_record, executor=args.executor)
+    if bag is None:
+        return 0
+    from mm_control import analysis
+
+    run = analysis.load_run(bag)
+    report = analysis.analyze(run)
+    print(analysis.format_report(report))
+    (out_dir / "report.json").write_text(analysis.report_to_json(report))
+    if not args.no_plots:
+        plots = analysis_plots(run, out_dir / "plots")
+        print(f"plots: {len(plots)} PNG files in {out_dir / 'plots'}")
+    print(f"bag: {bag}")
+    return 0
+
+
+def analysis_plots(run, out_dir: Path) -> list[Path]:
+    from mm_control.plots import make_plots
+
+    return make_plots(run, out_dir)
+
+
+def cmd_analyze(argv: list[str]) -> int:
+    from mm_control.analysis import main_analyze
+
+    return main_analyze(argv)
+
+
+def cmd_compare(argv: list[str]) -> int:
+    from mm_control.analysis import main_compare
+
+    return main_compare(argv)
+
+
+def cmd_repair(argv: list[str]) -> int:
+    from mm_msgs_py.bag_repair import main as repair_main
+
+    return repair_main(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("analyze", "compare", "repair"):
+        return {"analyze": cmd_analyze, "compare": cmd_compare, "repair": cmd_repair}[argv[0]](
+            argv[1:]
+        )
+    ap = argparse.ArgumentParser(prog="mm_arm", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scenario (lockstep, recorded, analysed)")
+    run.add_argument("scenario", nargs="?", help=f"scenario YAML (default {DEFAULT_SCENARIO})")
+    run.add_argument("-o", "--output", help="results directory (default results/NAME_TIME)")
+    run.add_argument("--realtime", action="store_true", help="separate processes, wall clock")
+    run.add_argument("--no-record", action="store_true", help="do not record a bag")
+    run.add_argument("--no-plots", action="store_true", help="no PNG plots")
+    run.add_argument("--executor", default="events", choices=("events", "single"))
+    for name in ("analyze", "compare", "repair"):
+        sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
+    args = ap.parse_args(argv)
+    return cmd_run(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

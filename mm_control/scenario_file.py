@@ -1,0 +1,231 @@
+"""Scenario files: what to run, as YAML, validated before anything starts.
+
+    name: pick_and_place
+    duration: 12.0                      # s of plant time
+    seed: 0                             # sensor-noise seed
+    controller_config: controllers.yaml # a file in config/ (or a path relative to this file)
+    plant:                              # mm_plant parameters (SI units), see config/plant.yaml
+      payload_mass: 0.35
+      initial_link_angle_deg: 90        # degrees; or initial_link_angle [rad]
+      initial_nut_position: 0.0322      # m; or "balance" = the payload's balance point
+    events:                             # in time order
+      - {t: 1.0, payload: 2.0}                      # pick / place [kg]
+      - {t: 3.0, goal_deg: 40, duration: 1.5}      # cubic move, at rest at the end
+      - {t: 8.5, points: [{deg: 100, t: 1.0}, {deg: 140, t: 2.0}]}   # via points
+    record:
+      enabled: true
+      topics: []                        # empty = every topic of the graph
+      topic_regex: ""
+
+An unknown key, a value of the wrong type or out of range, or an impossible event (a goal
+outside 30..150 deg, a non-positive duration, times out of order, an event after the end)
+raises ``ScenarioError`` naming it.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mm_control.planner import PlannerLimits, ViaPoint
+from mm_control.scenarios import Scenario
+from mm_sim.params import InitialConditions, LinkParams
+from mm_sim.plant_node import PARAMETERS as PLANT_PARAMETERS
+
+
+def config_dir() -> Path:
+    """The package's config/ folder: the source tree's, else the installed share/mm_arm."""
+    source = Path(__file__).resolve().parents[1] / "config"
+    if source.is_dir():
+        return source
+    installed = Path(sys.prefix) / "share" / "mm_arm" / "config"
+    if installed.is_dir():
+        return installed
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("mm_arm")) / "config"
+    except Exception:  # noqa: BLE001 - no ament index: report the source path
+        return source
+
+
+CONFIG_DIR = config_dir()
+TOP_KEYS = {"name", "duration", "seed", "controller_config", "plant", "events", "record"}
+RECORD_KEYS = {"enabled", "topics", "topic_regex"}
+PLANT_EXTRA_KEYS = {"initial_link_angle_deg"}
+CONTROLLED_PLANT_KEYS = {"duration", "seed", "mode"}  # set by the runner, not the file
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be run; the message names the key."""
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    enabled: bool = True
+    topics: tuple[str, ...] = ()
+    topic_regex: str = ""
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """A validated scenario file."""
+
+    scenario: Scenario
+    seed: int
+    controller_config: Path
+    plant_overrides: dict[str, Any] = field(default_factory=dict)
+    record: RecordSpec = field(default_factory=RecordSpec)
+    source: Path | None = None
+
+
+def _number(where: str, value: Any, low: float = -math.inf, high: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where} must be a finite number, got {value!r}")
+    if not low <= value <= high:
+        raise ScenarioError(f"{where} = {value!r} is outside [{low}, {high}]")
+    return float(value)
+
+
+def _keys(where: str, mapping: Any, allowed: set[str]) -> dict[str, Any]:
+    if not isinstance(mapping, dict):
+        raise ScenarioError(f"{where} must be a mapping, got {type(mapping).__name__}")
+    unknown = sorted(set(mapping) - allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    return mapping
+
+
+def _plant(raw: Any) -> tuple[InitialConditions, dict[str, Any]]:
+    allowed = (set(PLANT_PARAMETERS) - CONTROLLED_PLANT_KEYS) | PLANT_EXTRA_KEYS
+    plant = dict(_keys("plant", raw or {}, allowed))
+    if "initial_link_angle_deg" in plant:
+        if "initial_link_angle" in plant:
+            raise ScenarioError("plant: give initial_link_angle or initial_link_angle_deg")
+        deg = _number("plant.initial_link_angle_deg", plant.pop("initial_link_angle_deg"), 0, 180)
+        plant["initial_link_angle"] = math.radians(deg)
+    mass = _number("plant.payload_mass", plant.get("payload_mass", 2.0), 0.0, 5.0)
+    plant["payload_mass"] = mass
+    if plant.get("initial_nut_position") == "balance":
+        plant["initial_nut_position"] = LinkParams().balance_point(mass)
+    for name, value in plant.items():  # types as the node declares them
+        default = PLANT_PARAMETERS[name][0]
+        if isinstance(default, float):
+            plant[name] = _number(f"plant.{name}", value)
+        elif isinstance(default, int) and (isinstance(value, bool) or not isinstance(value, int)):
+            raise ScenarioError(f"plant.{name} must be an integer, got {value!r}")
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise ScenarioError(f"plant.{name} must be a string, got {value!r}")
+    try:
+        initial = InitialConditions(
+            link_angle=plant.get("initial_link_angle", PLANT_PARAMETERS["initial_link_angle"][0]),
+            nut_position=plant.get(
+                "initial_nut_position", PLANT_PARAMETERS["initial_nut_position"][0]
+            ),
+            payload_mass=mass,
+        )
+    except ValueError as err:
+        raise ScenarioError(f"plant: {err}") from None
+    return initial, plant
+
+
+def _goal_points(where: str, event: dict[str, Any], limits: PlannerLimits) -> tuple[ViaPoint, ...]:
+    if "goal_deg" in event:
+        _keys(where, event, {"t", "goal_deg", "duration"})
+        if "duration" not in event:
+            raise ScenarioError(f"{where}: a goal_deg event needs a duration [s]")
+        raw = [{"deg": event["goal_deg"], "t": event["duration"]}]
+    else:
+        _keys(where, event, {"t", "points"})
+        raw = event["points"]
+        if not isinstance(raw, list) or not raw:
+            raise ScenarioError(f"{where}.points must be a non-empty list")
+    points, previous = [], 0.0
+    lo, hi = math.degrees(limits.min_angle), math.degrees(limits.max_angle)
+    for i, p in enumerate(raw):
+        p = _keys(f"{where}.points[{i}]", p, {"deg", "t", "velocity_deg_s"})
+        deg = _number(f"{where}.points[{i}].deg", p.get("deg"))
+        if not lo <= deg <= hi:
+            raise ScenarioError(
+                f"{where}: target {deg} deg is outside the link range {lo:g}..{hi:g} deg"
+            )
+        t = _number(f"{where}.points[{i}].t", p.get("t"))
+        if t <= previous:
+            raise ScenarioError(f"{where}: point {i} duration {t - previous:g} s is not positive")
+        previous = t
+        vel = p.get("velocity_deg_s")
+        velocity = None if vel is None else math.radians(_number(f"{where}.velocity_deg_s", vel))
+        points.append(ViaPoint(math.radians(deg), t, velocity))
+    return tuple(points)
+
+
+def load_scenario(path: str | Path) -> ScenarioSpec:
+    """Read and validate a scenario file (see the module docstring)."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ScenarioError(f"{path}: {err}") from None
+    raw = _keys(str(path), raw, TOP_KEYS)
+    duration = _number("duration", raw.get("duration"), 1e-3, 1e5)
+    seed = raw.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ScenarioError(f"seed must be an integer, got {seed!r}")
+    initial, plant = _plant(raw.get("plant"))
+    limits = PlannerLimits()
+    goals, payloads, last_t = [], [], 0.0
+    events = raw.get("events") or []
+    if not isinstance(events, list):
+        raise ScenarioError("events must be a list")
+    for i, event in enumerate(events):
+        where = f"events[{i}]"
+        if not isinstance(event, dict) or "t" not in event:
+            raise ScenarioError(f"{where} must be a mapping with a time 't' [s]")
+        t = _number(f"{where}.t", event["t"], 0.0, duration)
+        if t < last_t:
+            raise ScenarioError(f"{where}: t = {t} s is before the previous event ({last_t} s)")
+        last_t = t
+        if "payload" in event:
+            _keys(where, event, {"t", "payload"})
+            payloads.append((t, _number(f"{where}.payload", event["payload"], 0.0, 5.0)))
+        elif "goal_deg" in event or "points" in event:
+            goals.append((t, _goal_points(where, event, limits)))
+        else:
+            raise ScenarioError(f"{where}: an event needs 'payload', 'goal_deg' or 'points'")
+    name = raw.get("name", path.stem)
+    config = raw.get("controller_config", "controllers.yaml")
+    config_path = _resolve(config, path)
+    record_raw = _keys("record", raw.get("record") or {}, RECORD_KEYS)
+    record = RecordSpec(
+        enabled=bool(record_raw.get("enabled", True)),
+        topics=tuple(record_raw.get("topics") or ()),
+        topic_regex=str(record_raw.get("topic_regex") or ""),
+    )
+    start_goal: tuple[ViaPoint, ...] = ()
+    if goals and goals[0][0] == 0.0:
+        start_goal = goals.pop(0)[1]
+    scenario = Scenario(
+        name=str(name),
+        initial=initial,
+        start_goal=start_goal,
+        duration=duration,
+        goals=tuple(goals),
+        payload_changes=tuple(payloads),
+    )
+    return ScenarioSpec(scenario, seed, config_path, plant, record, path)
+
+
+def _resolve(config: Any, scenario_path: Path) -> Path:
+    if not isinstance(config, str):
+        raise ScenarioError(f"controller_config must be a file name, got {config!r}")
+    for candidate in (scenario_path.parent / config, CONFIG_DIR / config):
+        if candidate.is_file():
+            return candidate.resolve()
+    raise ScenarioError(
+        f"controller_config {config!r} not found next to {scenario_path} or in {CONFIG_DIR}"
+    )
