@@ -13,9 +13,9 @@ cmd=${1:-demo}
 shift || true
 case "$cmd" in
   setup) bash scripts/setup_env.sh ;;
-  demo)  bash scripts/setup_env.sh && exec "$PY" -m mm_sim.scripted_demo "$@" ;;
+  demo)  bash scripts/setup_env.sh && exec .venv/bin/mm_arm run config/scenarios/pick_and_place.yaml "$@" ;;
   test)  bash scripts/setup_env.sh && exec "$PY" -m pytest -q test "$@" ;;
   lint)  bash scripts/setup_env.sh && .venv/bin/ruff check . && exec .venv/bin/ruff format --check . ;;
-  bench) bash scripts/setup_env.sh && exec "$PY" bench/bench_plant.py "$@" ;;
+  bench) bash scripts/setup_env.sh && "$PY" bench/bench_plant.py "$@" && exec "$PY" bench/bench_graph.py ;;
   *) echo "usage: ./run.sh {demo|test|setup|lint|bench} [args]" >&2; exit 2 ;;
 esac

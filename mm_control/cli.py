@@ -62,6 +62,7 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
             seed=spec.seed,
             executor=executor,
             plant_overrides=spec.plant_overrides,
+            controller_overrides=spec.controller_overrides,
             extra_nodes=extra,
         )
         wall0, last = time.perf_counter(), 0.0
@@ -94,6 +95,32 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = (
         Path(args.output) if args.output else Path("results") / f"{spec.scenario.name}_{stamp}"
     )
+    if spec.variants:
+        return run_variants(spec, out_dir, args)
+    return run_one(spec, out_dir, args)
+
+
+def run_variants(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
+    """Run each variant into OUT_DIR/<variant>/ and print them side by side."""
+    from mm_control import analysis
+
+    reports, names = [], []
+    for variant in spec.variants:
+        name = variant.scenario.name.removeprefix(spec.scenario.name + "_")
+        print(f"== variant {name}")
+        code = run_one(variant, out_dir / name, args)
+        if code:
+            return code
+        if not args.no_record:
+            reports.append(analysis.analyze(analysis.load_run(out_dir / name / "bag")))
+            names.append(name)
+    for i in range(1, len(reports)):
+        print(analysis.compare(reports[0], reports[i], (names[0], names[i])))
+    return 0
+
+
+def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
+    """Run one scenario (no variants), then analyse and plot its bag."""
     if args.realtime:
         from mm_control.realtime import run_realtime
 

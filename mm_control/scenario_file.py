@@ -24,6 +24,7 @@ raises ``ScenarioError`` naming it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from dataclasses import dataclass, field
@@ -50,12 +51,23 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory("mm_arm")) / "config"
-    except Exception:  # noqa: BLE001 - no ament index: report the source path
+    except Exception:
         return source
 
 
 CONFIG_DIR = config_dir()
-TOP_KEYS = {"name", "duration", "seed", "controller_config", "plant", "events", "record"}
+TOP_KEYS = {
+    "name",
+    "duration",
+    "seed",
+    "controller_config",
+    "controller",
+    "plant",
+    "events",
+    "record",
+    "variants",
+}
+VARIANT_KEYS = {"name", "controller_config", "controller"}
 RECORD_KEYS = {"enabled", "topics", "topic_regex"}
 PLANT_EXTRA_KEYS = {"initial_link_angle_deg"}
 CONTROLLED_PLANT_KEYS = {"duration", "seed", "mode"}  # set by the runner, not the file
@@ -82,6 +94,8 @@ class ScenarioSpec:
     plant_overrides: dict[str, Any] = field(default_factory=dict)
     record: RecordSpec = field(default_factory=RecordSpec)
     source: Path | None = None
+    controller_overrides: dict[str, Any] = field(default_factory=dict)
+    variants: tuple[ScenarioSpec, ...] = ()  # runs of the same scenario with other controllers
 
 
 def _number(where: str, value: Any, low: float = -math.inf, high: float = math.inf) -> float:
@@ -217,14 +231,51 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         goals=tuple(goals),
         payload_changes=tuple(payloads),
     )
-    return ScenarioSpec(scenario, seed, config_path, plant, record, path)
+    overrides = _controller_overrides("controller", raw.get("controller"))
+    spec = ScenarioSpec(scenario, seed, config_path, plant, record, path, overrides)
+    variants = []
+    raw_variants = raw.get("variants") or []
+    if not isinstance(raw_variants, list):
+        raise ScenarioError("variants must be a list")
+    for i, v in enumerate(raw_variants):
+        v = _keys(f"variants[{i}]", v, VARIANT_KEYS)
+        if not isinstance(v.get("name"), str) or not v["name"]:
+            raise ScenarioError(f"variants[{i}] needs a name")
+        variants.append(
+            dataclasses.replace(
+                spec,
+                scenario=dataclasses.replace(scenario, name=f"{scenario.name}_{v['name']}"),
+                controller_config=_resolve(v.get("controller_config", config), path),
+                controller_overrides={
+                    **overrides,
+                    **_controller_overrides(f"variants[{i}].controller", v.get("controller")),
+                },
+            )
+        )
+    return dataclasses.replace(spec, variants=tuple(variants))
+
+
+def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
+    """Controller parameters (dotted names, as in config/controllers.yaml), checked by name."""
+    from mm_control.controller_config import default_config
+    from mm_msgs_py.parameters import flatten
+
+    known = set(flatten(default_config())) | {"control_period", "counts_per_turn"}
+    values = dict(_keys(where, raw or {}, known))
+    for name, value in values.items():
+        if not isinstance(value, (bool, int, float, str)):
+            raise ScenarioError(f"{where}.{name} must be a scalar, got {value!r}")
+    return values
 
 
 def _resolve(config: Any, scenario_path: Path) -> Path:
     if not isinstance(config, str):
         raise ScenarioError(f"controller_config must be a file name, got {config!r}")
+    scenarios_dir = (CONFIG_DIR / "scenarios").resolve()
     for candidate in (scenario_path.parent / config, CONFIG_DIR / config):
-        if candidate.is_file():
+        # config/scenarios holds scenarios, never controller files (report_chapter5.yaml is
+        # both a scenario there and a controller file in config/)
+        if candidate.is_file() and candidate.resolve().parent != scenarios_dir:
             return candidate.resolve()
     raise ScenarioError(
         f"controller_config {config!r} not found next to {scenario_path} or in {CONFIG_DIR}"

@@ -40,6 +40,7 @@ from mm_sim.plant import JointPlant
 
 MODES = ("lockstep", "realtime")
 DIAGNOSTICS_PERIOD = 0.1  # s of plant time
+MAX_CATCHUP = 20  # realtime: most periods integrated in one late tick
 
 # name: (default, description). Ranges come from the dataclass declarations.
 PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -162,12 +163,10 @@ class PlantNode(Node):
         self._sent_wall = 0.0
         self._last_wait_log = 0.0
 
-        if self.mode == "lockstep":
-            self._wait_timer = self.create_timer(0.02, self._lockstep_supervise)
-        else:
-            self._rt_timer = self.create_timer(self.params.control_period, self._realtime_tick)
-            self.started = True
-            self._publish_sample()
+        self._rt_start_wall = 0.0  # realtime: monotonic time of sample 0
+        self._rt_start_ns = 0  # realtime: node-clock stamp of sample 0
+        self.overruns = 0  # realtime: ticks that fell more than MAX_CATCHUP periods behind
+        self._supervise_timer = self.create_timer(0.02, self._supervise)
         self.get_logger().info(
             f"mm_plant up: mode={self.mode}, model={self.params.electrical_model}, "
             f"T={self.params.control_period} s, m={self.plant.payload_mass} kg, "
@@ -237,7 +236,7 @@ class PlantNode(Node):
                 missing.append(f"a publisher on {self.resolve_topic_name(topic)}")
         return missing
 
-    def _lockstep_supervise(self) -> None:
+    def _supervise(self) -> None:
         now = time.monotonic()
         if self.finished:
             return
@@ -245,7 +244,14 @@ class PlantNode(Node):
             missing = self._peers_missing()
             if not missing:
                 self.started = True
-                self.get_logger().info("peers found: starting lockstep at t=0")
+                self.get_logger().info(f"peers found: starting {self.mode} at t=0")
+                if self.mode == "realtime":
+                    self._rt_start_wall = now
+                    self._rt_start_ns = self.get_clock().now().nanoseconds
+                    self._last_command_wall = [now, now]
+                    self._rt_timer = self.create_timer(
+                        self.params.control_period, self._realtime_tick
+                    )
                 self._publish_sample()
                 return
             waited = now - self._created
@@ -256,6 +262,8 @@ class PlantNode(Node):
             if now - self._last_wait_log > 5.0:
                 self._last_wait_log = now
                 self.get_logger().info("waiting for " + ", ".join(missing))
+            return
+        if self.mode == "realtime":
             return
         waited = now - self._sent_wall
         if waited > self._peer_timeout:
@@ -278,10 +286,25 @@ class PlantNode(Node):
 
     # --- realtime ----------------------------------------------------------------------
     def _realtime_tick(self) -> None:
+        """Catch up with the wall clock: every period due since the last tick is integrated
+        with the held commands (a late tick does not slow plant time down); only the newest
+        sample is published. More than MAX_CATCHUP periods behind counts as an overrun."""
+        if self.finished:
+            return
         now = time.monotonic()
+        period = self.params.control_period
+        due = math.floor((now - self._rt_start_wall) / period) - self.plant.step_index
+        if due <= 0:
+            return
+        if due > MAX_CATCHUP:
+            self.overruns += 1
+            self.get_logger().warning(
+                f"real time overrun: {due} periods behind", throttle_duration_sec=5.0
+            )
+            due = MAX_CATCHUP
         stale = [now - t > self._watchdog_timeout for t in self._last_command_wall]
         for motor in (0, 1):
-            if now - self._last_command_wall[motor] > self.params.control_period * 1.5:
+            if now - self._last_command_wall[motor] > period * 1.5:
                 self.late_commands[motor] += 1
         if any(stale):
             if not self._watchdog_active:
@@ -294,9 +317,11 @@ class PlantNode(Node):
                 self._watchdog_active = False
                 self.get_logger().info("watchdog: commands back, amplifiers resume")
             v_m, v_M = self._held
-        self._advance(v_m, v_M)
-        if not self.finished:
-            self._publish_sample()
+        for _ in range(due):
+            self._advance(v_m, v_M)
+            if self.finished:
+                return
+        self._publish_sample()
 
     # --- shared ----------------------------------------------------------------------
     def _advance(self, v_m: float, v_M: float) -> None:
@@ -309,7 +334,7 @@ class PlantNode(Node):
     def _stamp_ns(self) -> int:
         if self.mode == "lockstep":
             return self.plant.stamp_ns
-        return self.get_clock().now().nanoseconds
+        return self._rt_start_ns + self.plant.stamp_ns
 
     def _publish_sample(self, resend: bool = False) -> None:
         stamp = self._stamp_ns()

@@ -1,0 +1,134 @@
+"""``mm_arm run --realtime``: the same nodes as separate processes, on the wall clock.
+
+Starts ``mm_plant`` (mode realtime, the scenario's plant parameters), ``mm_planner``, both
+controllers (the scenario's controller parameter file) and, when recording, ``mm_recorder``,
+each as its own process with ``--ros-args``; this process drives the scenario's events on the
+plant's clock (goals on ``goal``, payload changes as ``payload_mass`` parameter sets on the
+plant through its parameter service), waits for the plant to reach the scenario's duration,
+then stops every process it started with SIGINT (by PID) and waits for each to exit.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from mm_control.scenario_file import ScenarioSpec
+
+STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
+
+
+def _ros_args(params: dict[str, Any], params_file: Path | None = None) -> list[str]:
+    args = ["--ros-args"]
+    if params_file is not None:
+        args += ["--params-file", str(params_file)]
+    for name, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else repr(value)
+        args += ["-p", f"{name}:={text if not isinstance(value, str) else value}"]
+    return args
+
+
+def _spawn(module: str, args: list[str], log_dir: Path) -> subprocess.Popen:
+    log = open(log_dir / f"{module.rsplit('.', 1)[-1]}.log", "w")  # noqa: SIM115 - lives with the process
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=dict(os.environ),
+    )
+
+
+def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path | None:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from sensor_msgs.msg import JointState
+
+    from mm_control.graph import ScenarioDriver
+    from mm_msgs_py import topics
+    from mm_msgs_py.messages import GoalPoint
+    from mm_msgs_py.qos import qos_for
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scenario = spec.scenario
+    init = scenario.initial
+    plant_params = {
+        "mode": "realtime",
+        "payload_mass": init.payload_mass,
+        "initial_link_angle": init.link_angle,
+        "initial_nut_position": init.nut_position,
+        "duration": scenario.duration,
+        "seed": spec.seed,
+        **spec.plant_overrides,
+    }
+    bag = out_dir / "bag" if record else None
+    procs: list[subprocess.Popen] = []
+    if bag is not None:
+        procs.append(_spawn("mm_msgs_py.recorder_node", _ros_args({"output": str(bag)}), out_dir))
+    procs.append(_spawn("mm_control.planner_node", _ros_args({}), out_dir))
+    for module in ("mm_control.tracking_node", "mm_control.balancing_node"):
+        procs.append(_spawn(module, _ros_args({}, spec.controller_config), out_dir))
+    plant = _spawn("mm_sim.plant_node", _ros_args(plant_params), out_dir)
+    rclpy.init()
+    try:
+        driver = ScenarioDriver()
+        first: list[int] = []
+        latest: list[int] = [0]
+
+        def on_feedback(msg: JointState) -> None:
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if not first:
+                first.append(ns)
+            latest[0] = ns
+
+        listener = Node("mm_realtime_driver")
+        listener.create_subscription(
+            JointState, topics.MOTOR_FEEDBACK, on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        params = AsyncParameterClient(listener, "mm_plant")
+        goals = ([(0.0, scenario.start_goal)] if scenario.start_goal else []) + list(
+            scenario.goals
+        )
+        payloads = list(scenario.payload_changes)
+        deadline = time.monotonic() + STARTUP_TIMEOUT
+        shown = 0.0
+        while plant.poll() is None:
+            rclpy.spin_once(listener, timeout_sec=0.005)
+            rclpy.spin_once(driver, timeout_sec=0)
+            if not first:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"no feedback from mm_plant in {STARTUP_TIMEOUT} s")
+                continue
+            t = (latest[0] - first[0]) * 1e-9
+            while goals and t >= goals[0][0]:
+                points = goals.pop(0)[1]
+                driver.send(
+                    0.0, [GoalPoint(p.position, p.time_from_start, p.velocity) for p in points]
+                )
+            while payloads and t >= payloads[0][0]:
+                params.set_parameters([Parameter("payload_mass", value=payloads.pop(0)[1])])
+            if time.monotonic() - shown > 0.25:
+                shown = time.monotonic()
+                sys.stderr.write(f"\r{t:6.2f} / {scenario.duration:.2f} s (real time)")
+        sys.stderr.write("\n")
+        listener.destroy_node()
+        driver.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        for proc in [plant, *procs]:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in [plant, *procs]:
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    return bag
