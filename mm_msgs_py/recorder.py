@@ -154,6 +154,7 @@ class BagWriter:
             StoragePlugin.MCAP: _chunked_mcap_writer(self.chunk_bytes),
         }
         self._writer.open()
+        self._writer.storage.bio.flush()  # type: ignore[union-attr]  # magic + header on disk
         self.mcap_path: Path = self._writer.storage.path  # type: ignore[union-attr]
         self._connections: dict[str, Connection] = {}
         self.written: dict[str, int] = {}
@@ -171,6 +172,7 @@ class BagWriter:
         msgtype: str,
         offered_qos_profiles: Sequence[Qos] = (),
         msgdef: str | None = None,
+        serialization_format: str = "cdr",
     ) -> None:
         """Register ``topic`` (once) with its type and the QoS profiles its publishers offer.
 
@@ -187,7 +189,7 @@ class BagWriter:
             msgtype,
             msgdef=msgdef,
             rihs01=rihs01,
-            serialization_format="cdr",
+            serialization_format=serialization_format,
             offered_qos_profiles=list(offered_qos_profiles),
         )
         self.written[topic] = 0

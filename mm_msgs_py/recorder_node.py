@@ -15,34 +15,48 @@ How. Subscriptions are ``raw=True``: the CDR bytes are stored exactly as receive
 the contract's (``mm_msgs_py.qos.qos_for``: reliable everywhere, ``trajectory`` transient local)
 with the history depth raised to ``queue_depth`` (default 1000 = 1 s of a 1 kHz topic); a topic
 outside the contract gets reliable / transient local only when all its publishers offer it.
+The subscriptions sit in a callback group the standard executors never wait on: a wall-clock
+timer (``poll_period``, 10 ms) takes everything waiting, so recording costs no executor
+wake-up per message (the one-executor lockstep run's wall time grows by ~25-35 %, not ~85 %).
 Each topic enters the bag with its first message, with the QoS profiles its publishers offer
 at that moment (``offered_qos_profiles``); a subscribed topic that never carried a message is
-added at close, with the profiles last discovered. Log time = receive time on the node's clock
-(``use_sim_time:=true`` in lockstep: sim time, from ``/clock``).
+added at close, with the profiles last discovered.
+
+Log time = receive time on the node's clock: the DDS reception time (system clock), or with
+``use_sim_time:=true`` the time of the last ``/clock`` received before the message (in
+lockstep: the sample's sim time; the node's clock is set from the same ``/clock`` messages).
+Per topic, log times never decrease and messages keep their publication order.
 
 Chunks are written every ``chunk_period`` wall seconds (0.5) or ``chunk_bytes`` (256 KiB),
 whichever is first (see ``mm_msgs_py.recorder``): a ``kill -9`` loses at most ~0.5 s; repair
 with ``python -m mm_msgs_py.bag_repair BAG``. SIGINT/SIGTERM close the bag normally
-(``destroy_node`` closes it). ``received`` / ``written`` hold per-topic counts; they are logged
-at close.
+(``destroy_node`` takes what is waiting, then closes it). ``received`` / ``written`` hold
+per-topic counts; they are logged at close.
 
 Parameters: ``output`` (bag directory, must not exist; default
 ``results/recording_YYYYmmdd_HHMMSS``), ``topics``, ``topic_regex``, ``queue_depth``,
-``chunk_bytes``, ``chunk_period`` [s wall], ``discovery_period`` [s wall], ``use_sim_time``.
+``chunk_bytes``, ``chunk_period`` [s wall], ``poll_period`` [s wall], ``discovery_period``
+[s wall], ``use_sim_time``.
 """
 
 from __future__ import annotations
 
+import functools
 import re
+import struct
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mm_msgs_py import topics
 from mm_msgs_py.node_runtime import run_node
@@ -57,7 +71,47 @@ from mm_msgs_py.recorder import (
 from mm_msgs_py.validation import ParameterError
 
 DEFAULT_QUEUE_DEPTH = 1000
+DEFAULT_POLL_PERIOD = 0.01  # s wall
 DEFAULT_RESULTS_DIR = "results"
+_CLOCK_LE = struct.Struct("<iI")
+_CLOCK_BE = struct.Struct(">iI")
+
+
+class _PolledGroup(CallbackGroup):
+    """A callback group the standard executors never wait on or run: the node takes itself.
+
+    ``SingleThreadedExecutor`` / ``MultiThreadedExecutor`` leave its subscriptions out of the
+    wait set, so recording costs no executor wake-up per message; ``poll`` takes them. An
+    executor that ignores callback groups (rclpy's EventsExecutor) runs the callbacks, which
+    only queue the message for the next ``poll``.
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
+
+
+def _received_ns(info: Any) -> int:
+    """The DDS reception time [ns, system clock] of a taken message (now if not given)."""
+    ns = info.get("received_timestamp") if isinstance(info, dict) else None
+    return int(ns) if ns else time.time_ns()
+
+
+def _by_reception(item: tuple[int, Any, bytes]) -> int:
+    return item[0]
+
+
+def _clock_ns(data: bytes, default: int) -> int:
+    """rosgraph_msgs/Clock CDR bytes -> its time [ns] (``default`` if it cannot be read)."""
+    if len(data) < 12:
+        return default
+    sec, nanosec = (_CLOCK_LE if data[1] == 1 else _CLOCK_BE).unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def default_output(now: float | None = None) -> str:
@@ -79,11 +133,16 @@ class RecorderNode(Node):
         chunk_bytes = p("chunk_bytes", DEFAULT_CHUNK_BYTES, "MCAP chunk size [bytes]")
         chunk_period = p("chunk_period", DEFAULT_CHUNK_PERIOD, "write a chunk at least every [s]")
         discovery = p("discovery_period", 1.0, "look for new topics every [s wall]")
+        poll_period = p("poll_period", DEFAULT_POLL_PERIOD, "take waiting messages every [s wall]")
         if not isinstance(self.queue_depth, int) or self.queue_depth < 1:
             raise ParameterError(f"queue_depth = {self.queue_depth!r} must be an integer >= 1")
         if not isinstance(chunk_bytes, int) or chunk_bytes < 1:
             raise ParameterError(f"chunk_bytes = {chunk_bytes!r} must be an integer >= 1")
-        for pname, value in (("chunk_period", chunk_period), ("discovery_period", discovery)):
+        for pname, value in (
+            ("chunk_period", chunk_period),
+            ("discovery_period", discovery),
+            ("poll_period", poll_period),
+        ):
             if not isinstance(value, (int, float)) or not value > 0:
                 raise ParameterError(f"{pname} = {value!r} s must be a number > 0")
         try:
@@ -105,14 +164,32 @@ class RecorderNode(Node):
         self._offered: dict[str, list[Any]] = {}
         self._unknown_types: set[str] = set()
         self._recorded_subs: dict[str, Any] = {}
+        self._pending: list[tuple[int, str | None, bytes]] = []
+        self._polled_group = _PolledGroup()
         self._closed = False
         self.finished = False  # run_node spins until shutdown
+        # Log time: the DDS reception time, or with use_sim_time the time of the last /clock
+        # received before the message (what the node's clock said when it arrived).
+        self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._sim_ns = 0
+        self._last_reception: dict[str | None, int] = {}
 
         for resolved in sorted(self._graph):
             if self._wanted(resolved):
                 self._subscribe(resolved, self._graph[resolved][1])
+        self._clock_sub = None
+        if self._use_sim_time and topics.CLOCK not in self._recorded_subs:
+            self._clock_sub = self._create_polled_subscription(
+                ClockMsg, topics.CLOCK, self._subscription_qos(topics.CLOCK), record=False
+            )
+        if self._use_sim_time:
+            # The node's clock follows the /clock messages poll() takes: rclpy's own /clock
+            # subscription would cost one executor callback per sample for nothing.
+            time_source = getattr(self, "_time_source", None)
+            if time_source is not None:
+                time_source.detach_node()
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._flush_timer = self.create_timer(chunk_period / 2, self._on_flush_timer, clock=wall)
+        self._poll_timer = self.create_timer(poll_period, self._on_poll_timer, clock=wall)
         self._discovery_timer = self.create_timer(discovery, self._discover, clock=wall)
         self.get_logger().info(
             f"mm_recorder: writing {self.bag.mcap_path}; topics: "
@@ -154,7 +231,7 @@ class RecorderNode(Node):
     def _subscribe(self, resolved: str, msgtype: str) -> None:
         try:
             kilted_typestore().get_msgdef(msgtype)
-        except Exception:  # noqa: BLE001 - any lookup failure: the type is not known
+        except Exception:  # any lookup failure: the type is not known
             if msgtype not in self._unknown_types:
                 self._unknown_types.add(msgtype)
                 self.get_logger().warning(
@@ -168,13 +245,27 @@ class RecorderNode(Node):
             return
         self._types[resolved] = msgtype
         self.received[resolved] = 0
-
-        def callback(data: bytes, topic: str = resolved) -> None:
-            self._on_message(topic, data)
-
-        self._recorded_subs[resolved] = self.create_subscription(
-            msg_class, resolved, callback, self._subscription_qos(resolved), raw=True
+        self._recorded_subs[resolved] = self._create_polled_subscription(
+            msg_class, resolved, self._subscription_qos(resolved)
         )
+
+    def _create_polled_subscription(
+        self, msg_class: Any, resolved: str, qos: QoSProfile, record: bool = True
+    ) -> Any:
+        callback = functools.partial(self._on_callback, resolved if record else None)
+        return self.create_subscription(
+            msg_class, resolved, callback, qos, raw=True, callback_group=self._polled_group
+        )
+
+    def _on_callback(self, topic: str | None, data: bytes) -> None:
+        """Only an executor that ignores callback groups (EventsExecutor) calls this.
+
+        Message-only (no MessageInfo: rclpy's EventsExecutor fails on raw subscriptions with
+        a MessageInfo callback), so the reception time is the time of the call.
+        """
+        if topic is not None:
+            self.received[topic] += 1
+        self._pending.append((time.time_ns(), topic, data))
 
     def _discover(self) -> None:
         """Subscribe newly seen matching topics; cache the QoS offered on topics not in the bag."""
@@ -184,7 +275,9 @@ class RecorderNode(Node):
             for name, types in self.get_topic_names_and_types():
                 if name not in self._recorded_subs and self._wanted(name) and types:
                     if len(types) > 1:
-                        self.get_logger().warning(f"{name} has several types {types}; using {types[0]}")
+                        self.get_logger().warning(
+                            f"{name} has several types {types}; recording it as {types[0]}"
+                        )
                     self._subscribe(name, types[0])
         for name in self._recorded_subs:
             if not self.bag.has_topic(name):
@@ -196,18 +289,61 @@ class RecorderNode(Node):
         return [qos_from_rclpy(i.qos_profile) for i in self.get_publishers_info_by_topic(resolved)]
 
     # --- messages --------------------------------------------------------------------------
-    def _on_message(self, topic: str, data: bytes) -> None:
-        if self._closed:
-            return
-        log_time = self.get_clock().now().nanoseconds
-        self.received[topic] += 1
-        if not self.bag.has_topic(topic):
-            offered = self._discovered_qos(topic) or self._offered.get(topic, [])
-            self.bag.add_topic(topic, self._types[topic], offered)
-        self.bag.write(topic, log_time, data)
+    def poll(self) -> int:
+        """Take every message waiting on the recorded topics and write it; returns how many.
 
-    def _on_flush_timer(self) -> None:
+        Order and log time. Each message carries its DDS reception time, made non-decreasing
+        per topic (a reliable sample repaired by a re-send arrives after later ones, but is
+        taken, and kept, in publication order); the batch is merged across topics by that
+        time (stable), so each topic keeps its order. The log time is that reception time,
+        or with ``use_sim_time`` the time of the last ``/clock`` received before the message:
+        what the node's clock read when the message arrived.
+        """
+        if self._closed:
+            return 0
+        batch, self._pending = self._pending, []
+        received = self.received
+        for topic, sub in self._recorded_subs.items():
+            take = sub.handle.take_message
+            msg_type = sub.msg_type
+            with sub.handle:
+                while (taken := take(msg_type, True)) is not None:
+                    batch.append((_received_ns(taken[1]), topic, taken[0]))
+                    received[topic] += 1
+        if self._clock_sub is not None:
+            with self._clock_sub.handle:
+                while (taken := self._clock_sub.handle.take_message(ClockMsg, True)) is not None:
+                    batch.append((_received_ns(taken[1]), None, taken[0]))
+        if not batch:
+            return 0
+        last = self._last_reception
+        for i, (received_ns, topic, data) in enumerate(batch):
+            previous = last.get(topic, 0)
+            if received_ns < previous:
+                batch[i] = (previous, topic, data)
+            else:
+                last[topic] = received_ns
+        batch.sort(key=_by_reception)
+        sim_before = self._sim_ns
+        written = 0
+        for received_ns, topic, data in batch:
+            if topic == topics.CLOCK or topic is None:
+                self._sim_ns = _clock_ns(data, self._sim_ns)
+                if topic is None:
+                    continue
+            log_time = self._sim_ns if self._use_sim_time else received_ns
+            if not self.bag.has_topic(topic):
+                offered = self._discovered_qos(topic) or self._offered.get(topic, [])
+                self.bag.add_topic(topic, self._types[topic], offered)
+            self.bag.write(topic, log_time, data)
+            written += 1
+        if self._use_sim_time and self._sim_ns != sim_before:
+            self.get_clock().set_ros_time_override(Time(nanoseconds=self._sim_ns))
+        return written
+
+    def _on_poll_timer(self) -> None:
         if not self._closed:
+            self.poll()
             self.bag.maybe_flush()
 
     # --- counters and close ------------------------------------------------------------
@@ -220,6 +356,10 @@ class RecorderNode(Node):
         """Write the bag's last chunk, index and metadata.yaml; log the counts (idempotent)."""
         if self._closed:
             return
+        try:
+            self.poll()  # what arrived since the last poll
+        except Exception as err:  # e.g. handles gone after shutdown
+            print(f"[WARN] [{self.get_name()}]: last poll failed ({err!r})", file=sys.stderr)
         self._closed = True
         for topic, msgtype in self._types.items():
             if not self.bag.has_topic(topic):
@@ -229,10 +369,14 @@ class RecorderNode(Node):
         lines = [
             f"  {t}: received {self.received[t]}, written {written[t]}" for t in sorted(written)
         ]
-        self.get_logger().info(
+        text = (
             f"mm_recorder: closed {self.output} ({self.bag.message_count} messages, "
             f"{self.bag.chunks_written} chunks)\n" + "\n".join(lines)
         )
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after SIGINT/SIGTERM: rosout is gone, the console is not
+            print(f"[INFO] [{self.get_name()}]: {text}", file=sys.stderr, flush=True)
 
     def destroy_node(self) -> None:
         try:
