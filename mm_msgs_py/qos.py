@@ -2,7 +2,7 @@
 
 | topic                 | reliability | durability      | depth | why                         |
 |-----------------------|-------------|-----------------|-------|-----------------------------|
-| /clock                | reliable    | volatile        | 10    | rclpy's clock sub matches   |
+| /clock                | reliable    | volatile        | 100   | rclpy's clock sub matches   |
 | motors/feedback       | reliable    | volatile        | 100   | lockstep needs every sample |
 | */voltage_command     | reliable    | volatile        | 100   | one answer per sample       |
 | payload/mass_estimate | reliable    | volatile        | 10    |                             |
@@ -43,7 +43,7 @@ LATCHED_QOS = QoSProfile(
 )
 
 TOPIC_QOS: dict[str, QoSProfile] = {
-    topics.CLOCK: EVENT_QOS,
+    topics.CLOCK: STREAM_QOS,
     topics.MOTOR_FEEDBACK: STREAM_QOS,
     topics.MICRO_VOLTAGE_COMMAND: STREAM_QOS,
     topics.MACRO_VOLTAGE_COMMAND: STREAM_QOS,
