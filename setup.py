@@ -26,7 +26,6 @@ setup(
         "rosbags>=0.11.9,<0.12",
         "mcap>=1.2",
         "mcap-ros2-support>=0.5",
-        "control>=0.10",
         "matplotlib>=3.7",
     ],
     extras_require={
@@ -35,7 +34,7 @@ setup(
             "ros-rclpy", "ros-std-msgs", "ros-sensor-msgs", "ros-trajectory-msgs",
             "ros-rosgraph-msgs", "ros-diagnostic-msgs", "ros-std-srvs", "ros-rmw-fastrtps-cpp",
         ],
-        "test": ["pytest", "ruff"],
+        "test": ["pytest", "ruff", "control>=0.10"],
     },
     zip_safe=True,
     maintainer="mm_arm developers",

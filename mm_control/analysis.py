@@ -226,7 +226,7 @@ def _field_layout(cls: Any, names: Sequence[str]) -> dict[str, tuple[str, str]]:
             continue
         value = float(getattr(decoded, f))
         array = next(a for a, base in arrays.items() if base <= value < base + n)
-        layout[f] = (array, names[int(round(value - arrays[array]))])
+        layout[f] = (array, names[round(value - arrays[array])])
     return layout
 
 
@@ -506,7 +506,14 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
                 floats[rel] = Series(log_ns[rel], log_ns[rel], {"data": values})
             else:
                 floats[rel] = Series.empty()
-                notes.append(f"no {rel} messages")
+                notes.append(
+                    f"no {rel} messages"
+                    + (
+                        ": m_hat from the tracking state, if recorded"
+                        if rel == topics.MASS_ESTIMATE
+                        else ""
+                    )
+                )
         clock = (
             _decode_fixed(
                 reader, msgtypes[topics.CLOCK], data[topics.CLOCK], "<i8", _clock_ns, fast
@@ -535,9 +542,10 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
                 )
                 diag.last[st.name] = {kv.key: kv.value for kv in st.values}
                 diag.worst_level[st.name] = max(diag.worst_level.get(st.name, 0), level)
+    consequence = {TRACKING_STATE: ": phi_d is the recorded plans sampled at the sample times"}
     for rel in (topics.MOTOR_FEEDBACK, TRACKING_STATE, BALANCING_STATE):
         if not counts.get(rel):
-            notes.append(f"no {rel} messages")
+            notes.append(f"no {rel} messages{consequence.get(rel, '')}")
     return RunData(
         source=str(path),
         namespace=ns or "/",
@@ -895,8 +903,19 @@ def _f(x: Any) -> float:
     return float(x)
 
 
-def _masked_stat(fn: Any, x: np.ndarray, mask: np.ndarray) -> float:
-    return float(fn(x, mask)) if np.any(mask) else math.nan
+def _masked_stat(fn: Any, x: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """fn (peak_abs / rms) over the finite samples of 1-D ``x`` in ``mask``; NaN if none (a
+    signal missing from a bag, e.g. before the first message of its topic, is NaN)."""
+    m = np.isfinite(x) if mask is None else mask & np.isfinite(x)
+    return float(fn(x, m)) if np.any(m) else math.nan
+
+
+def _peak(x: np.ndarray) -> float:
+    return _masked_stat(metrics.peak_abs, x)
+
+
+def _rms(x: np.ndarray) -> float:
+    return _masked_stat(metrics.rms, x)
 
 
 def _step_metrics(
@@ -1032,7 +1051,7 @@ def _ratings(s: Signals, cfg: AnalysisConfig) -> list[RatingCheck]:
         forward: bool = False,
     ) -> None:
         over = limit if over_limit is None else over_limit
-        peak, rms = float(metrics.peak_abs(x)), float(metrics.rms(x))
+        peak, rms = _peak(x), _rms(x)
         out.append(
             RatingCheck(
                 signal,
@@ -1059,7 +1078,7 @@ def _ratings(s: Signals, cfg: AnalysisConfig) -> list[RatingCheck]:
             "peak <= supply; time over = time at the rail",
             over_limit=amp.max_voltage * (1 - 1e-9),
             forward=True,
-            ok=float(metrics.peak_abs(v)) <= amp.max_voltage * (1 + 1e-9),
+            ok=_peak(v) <= amp.max_voltage * (1 + 1e-9),
         )
         cur = s.current[:, i]
         cont = amp.continuous_current
@@ -1082,7 +1101,7 @@ def _ratings(s: Signals, cfg: AnalysisConfig) -> list[RatingCheck]:
             amp.surge_current,
             "peak <= surge (to rounding)",
             over_limit=amp.surge_current * (1 + 1e-6),
-            ok=float(metrics.peak_abs(cur)) <= amp.surge_current * (1 + 1e-6),
+            ok=_peak(cur) <= amp.surge_current * (1 + 1e-6),
         )
         add(
             f"{name} speed",
@@ -1101,8 +1120,7 @@ def _ratings(s: Signals, cfg: AnalysisConfig) -> list[RatingCheck]:
             f"{motor.rated_torque:g} N m continuous",
             motor.rated_torque,
             f"RMS <= rating and peak <= {factor:g} x rating",
-            ok=float(metrics.rms(tau)) <= motor.rated_torque
-            and float(metrics.peak_abs(tau)) <= factor * motor.rated_torque,
+            ok=_rms(tau) <= motor.rated_torque and _peak(tau) <= factor * motor.rated_torque,
         )
     nut_limit = p.transmission.nut_position(p.macro.rated_speed)
     add(
@@ -1175,7 +1193,6 @@ def analyze(run: RunData, config: AnalysisConfig | None = None) -> Report:
     events = _limiting(s, cfg)
     ratings = _ratings(s, cfg)
     dev_est = s.a - s.a_balance_estimate
-    finite_est = np.isfinite(dev_est)
     return Report(
         source=run.source,
         namespace=run.namespace,
@@ -1186,15 +1203,13 @@ def analyze(run: RunData, config: AnalysisConfig | None = None) -> Report:
         messages=run.message_total,
         message_counts=dict(sorted(run.message_counts.items())),
         tracking=TrackingSummary(
-            max_abs_error_deg=float(metrics.peak_abs(err)) * DEG,
-            rms_error_deg=float(metrics.rms(err)) * DEG,
+            max_abs_error_deg=_peak(err) * DEG,
+            rms_error_deg=_rms(err) * DEG,
             time_over_spec=metrics.time_over(t, err, cfg.tracking_spec_deg / DEG),
             spec_deg=cfg.tracking_spec_deg,
-            max_abs_nut_minus_estimate_balance_mm=1e3
-            * _masked_stat(metrics.peak_abs, dev_est, finite_est),
-            rms_nut_minus_estimate_balance_mm=1e3 * _masked_stat(metrics.rms, dev_est, finite_est),
-            max_abs_nut_minus_true_balance_mm=1e3
-            * float(metrics.peak_abs(s.a - s.a_balance_true)),
+            max_abs_nut_minus_estimate_balance_mm=1e3 * _peak(dev_est),
+            rms_nut_minus_estimate_balance_mm=1e3 * _rms(dev_est),
+            max_abs_nut_minus_true_balance_mm=1e3 * _peak(s.a - s.a_balance_true),
         ),
         moves=_moves(run, s, cfg),
         payload_changes=list(run.payload_changes),
@@ -1270,6 +1285,8 @@ def format_report(report: Report, max_events: int = 10) -> str:
     """A readable summary of ``report`` for the terminal."""
     r = report
     tr = r.tracking
+    nut_max = _num(tr.max_abs_nut_minus_estimate_balance_mm)
+    nut_rms = _num(tr.rms_nut_minus_estimate_balance_mm)
     out = [
         f"Run {r.source} (namespace {r.namespace}): {r.start:.3f} .. {r.end:.3f} s, "
         f"{r.samples} samples at {1e3 * r.period:.3g} ms, {r.messages} messages",
@@ -1277,9 +1294,8 @@ def format_report(report: Report, max_events: int = 10) -> str:
         f"Tracking phi - phi_d (true angle): max {_num(tr.max_abs_error_deg)} deg, RMS "
         f"{_num(tr.rms_error_deg)} deg, {_num(tr.time_over_spec)} s over the "
         f"{tr.spec_deg:g} deg spec",
-        f"Nut - balance point of the estimate: max {_num(tr.max_abs_nut_minus_estimate_balance_mm)}"
-        f" mm, RMS {_num(tr.rms_nut_minus_estimate_balance_mm)} mm; of the true mass: max "
-        f"{_num(tr.max_abs_nut_minus_true_balance_mm)} mm",
+        f"Nut - balance point of the estimate: max {nut_max} mm, RMS {nut_rms} mm; of the "
+        f"true mass: max {_num(tr.max_abs_nut_minus_true_balance_mm)} mm",
         "",
     ]
     band = r.thresholds["settle_band_deg"]
@@ -1456,16 +1472,21 @@ def _rows_for_comparison(r: Report) -> list[tuple[str, float]]:
             (f"{k} 1 % settling [s]", p.settling_time_1pct),
             (f"{k} a - a*(m) end [mm]", p.nut_minus_true_balance_end_mm),
         ]
+    seen: set[str] = set()
     for c in r.ratings:
-        tag = f"{c.signal} ({c.rating})"
-        rows += [
-            (f"{tag} peak [{c.unit}]", c.peak),
-            (f"{tag} RMS [{c.unit}]", c.rms),
-            (f"{tag} time over [s]", c.time_over),
-        ]
+        if c.signal not in seen:  # the current has two ratings: peak and RMS once
+            seen.add(c.signal)
+            rows += [
+                (f"{c.signal} peak [{c.unit}]", c.peak),
+                (f"{c.signal} RMS [{c.unit}]", c.rms),
+            ]
+        rows.append((f"{c.signal} time over {c.rating} [s]" + OPTIONAL, c.time_over))
     for s in r.limiting_summary:
-        rows.append((f"{s.motor} {s.kind.replace('_', ' ')} [s]", s.total_time))
+        rows.append((f"{s.motor} {s.kind.replace('_', ' ')} [s]" + OPTIONAL, s.total_time))
     return rows
+
+
+OPTIONAL = "\0"  # marks a row left out of ``compare`` when it is 0 in both runs
 
 
 def compare(report_a: Report, report_b: Report, names: Sequence[str] = ("A", "B")) -> str:
@@ -1475,6 +1496,10 @@ def compare(report_a: Report, report_b: Report, names: Sequence[str] = ("A", "B"
     rows = []
     for k in keys:
         va, vb = a.get(k), b.get(k)
+        if k.endswith(OPTIONAL):
+            if not va and not vb:
+                continue
+            k = k[: -len(OPTIONAL)]
         diff = (
             (vb - va)
             if va is not None and vb is not None and math.isfinite(va) and math.isfinite(vb)

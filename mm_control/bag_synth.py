@@ -362,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mm_control.bag_synth", description=main.__doc__)
     ap.add_argument("bag", help="bag directory to write (must not exist)")
     ap.add_argument("--cycles", type=int, default=1, help="pick-and-place cycles (11 s each)")
+    ap.add_argument("--plots", metavar="DIR", help="also time make_plots into DIR")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     write_run_bag(args.bag, repeated_pick_and_place(args.cycles))
@@ -373,10 +374,16 @@ def main(argv: list[str] | None = None) -> int:
     n = sum(run.message_counts.values())
     per_m = 1e6 / n
     print(
-        f"wrote {n} messages in {t1 - t0:.2f} s; load_run {t2 - t1:.2f} s, analyze "
-        f"{t3 - t2:.2f} s: {(t3 - t1) * per_m:.2f} s per million messages "
-        f"(load {(t2 - t1) * per_m:.2f} s, analyze {(t3 - t2) * per_m:.2f} s)"
+        f"wrote {n} messages ({len(run.truth)} samples) in {t1 - t0:.2f} s; load_run "
+        f"{t2 - t1:.2f} s, analyze {t3 - t2:.2f} s: {(t3 - t1) * per_m:.2f} s per million "
+        f"messages (load {(t2 - t1) * per_m:.2f} s, analyze {(t3 - t2) * per_m:.2f} s)"
     )
+    if args.plots:
+        from mm_control.plots import make_plots
+
+        t4 = time.perf_counter()
+        paths = make_plots(run, args.plots)
+        print(f"make_plots: {len(paths)} figures in {time.perf_counter() - t4:.2f} s")
     return 0
 
 

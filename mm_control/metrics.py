@@ -1,4 +1,4 @@
-"""Time-series metrics shared by the in-memory run (``closed_loop``) and bag analysis (``analysis``).
+"""Time-series metrics shared by the in-memory run (``closed_loop``) and bag ``analysis``.
 
 Pure numpy, no ROS. Every function takes the sample times ``t`` [s] (increasing, normally one
 control period apart) and arrays with one row per sample.
