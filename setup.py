@@ -9,8 +9,9 @@ PACKAGE = "mm_arm"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["mm_msgs_py", "mm_msgs_py.*", "mm_sim", "mm_sim.*",
-                                    "mm_control", "mm_control.*"]),
+    packages=find_packages(
+        include=["mm_msgs_py", "mm_msgs_py.*", "mm_sim", "mm_sim.*", "mm_control", "mm_control.*"]
+    ),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -31,8 +32,14 @@ setup(
     extras_require={
         # A machine without a system ROS 2 install gets rclpy and the messages as wheels.
         "ros-wheels": [
-            "ros-rclpy", "ros-std-msgs", "ros-sensor-msgs", "ros-trajectory-msgs",
-            "ros-rosgraph-msgs", "ros-diagnostic-msgs", "ros-std-srvs", "ros-rmw-fastrtps-cpp",
+            "ros-rclpy",
+            "ros-std-msgs",
+            "ros-sensor-msgs",
+            "ros-trajectory-msgs",
+            "ros-rosgraph-msgs",
+            "ros-diagnostic-msgs",
+            "ros-std-srvs",
+            "ros-rmw-fastrtps-cpp",
         ],
         "test": ["pytest", "ruff", "control>=0.10"],
     },

@@ -21,16 +21,17 @@ sys.path.insert(0, os.path.dirname(__file__))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 
-import rclpy  # noqa: E402
-from bench_plant import ping_pong_tick_seconds  # noqa: E402
+import rclpy
+from bench_plant import ping_pong_tick_seconds
 
-from mm_control.graph import LockstepGraph  # noqa: E402
-from mm_control.scenarios import chapter5_move  # noqa: E402
+from mm_control.graph import LockstepGraph
+from mm_control.scenarios import chapter5_move
 
 
 def run(executor: str, seconds: float) -> tuple[float, float, float]:
-    graph = LockstepGraph(chapter5_move(seconds, hold=0.0), namespace=f"/bench_{executor}",
-                          executor=executor)
+    graph = LockstepGraph(
+        chapter5_move(seconds, hold=0.0), namespace=f"/bench_{executor}", executor=executor
+    )
     try:
         result = graph.run()
     finally:
@@ -52,11 +53,15 @@ def main() -> int:
     finally:
         rclpy.try_shutdown()
     print(f"full lockstep graph, {args.seconds:g} s chapter-5 move (default controller), 1 kHz")
-    print(f"{'executor':10s} {'graph x RT':>11s} {'floor x RT':>11s} {'graph/floor':>12s} "
-          f"{'max err [deg]':>14s} {'m_hat [kg]':>11s}")
+    print(
+        f"{'executor':10s} {'graph x RT':>11s} {'floor x RT':>11s} {'graph/floor':>12s} "
+        f"{'max err [deg]':>14s} {'m_hat [kg]':>11s}"
+    )
     for executor, rtf, floor_rtf, err, m_hat in rows:
-        print(f"{executor:10s} {rtf:11.2f} {floor_rtf:11.2f} {rtf / floor_rtf:12.2f} "
-              f"{math.degrees(err):14.4f} {m_hat:11.4f}")
+        print(
+            f"{executor:10s} {rtf:11.2f} {floor_rtf:11.2f} {rtf / floor_rtf:12.2f} "
+            f"{math.degrees(err):14.4f} {m_hat:11.4f}"
+        )
     best = max(r[1] for r in rows)
     print(f"fastest: {best:.2f}x real time; target >= 5x: {'ok' if best >= 5 else 'MISS'}")
     print(f"events / single speed-up: {rows[1][1] / rows[0][1]:.2f}x")

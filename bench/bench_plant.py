@@ -109,11 +109,10 @@ def node_tick_seconds(seconds: float) -> tuple[float, float]:
 def ping_pong_tick_seconds(ticks: int, executor: str = "single") -> float:
     """Wall seconds per tick of a bare JointState -> 2 x Float64 ping-pong, no physics."""
     from rclpy.node import Node
-
-    from mm_control.graph import make_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
+    from mm_control.graph import make_executor
     from mm_msgs_py import topics
     from mm_msgs_py.qos import qos_for
 
