@@ -141,9 +141,6 @@ class ControllerNode(Node):
                 "non-finite command replaced by 0 V", throttle_duration_sec=1.0
             )
             volts = 0.0
-        self._command.data = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
-        self._command_pub.publish(self._command)
-        self.answered += 1
         names, values = self.state_signals()
         if names:
             state = self._state_msg
@@ -152,3 +149,8 @@ class ControllerNode(Node):
                 state.name = list(names)
             state.position = [float(v) for v in values]
             self._state_pub.publish(state)
+        # The command goes last: it lets the plant step, so everything this node says about
+        # sample k (state, estimate) is out before sample k + 1 can exist.
+        self._command.data = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
+        self._command_pub.publish(self._command)
+        self.answered += 1

@@ -165,6 +165,7 @@ class RecorderNode(Node):
         self._unknown_types: set[str] = set()
         self._recorded_subs: dict[str, Any] = {}
         self._pending: list[tuple[int, str | None, bytes]] = []
+        self._held: list[tuple[int, str, bytes]] = []  # sim time: the instant not yet complete
         self._polled_group = _PolledGroup()
         self._closed = False
         self.finished = False  # run_node spins until shutdown
@@ -325,21 +326,39 @@ class RecorderNode(Node):
                 last[topic] = received_ns
         batch.sort(key=_by_reception)
         sim_before = self._sim_ns
-        written = 0
+        stamped = []
         for received_ns, topic, data in batch:
             if topic == topics.CLOCK or topic is None:
                 self._sim_ns = _clock_ns(data, self._sim_ns)
                 if topic is None:
                     continue
-            log_time = self._sim_ns if self._use_sim_time else received_ns
+            stamped.append((self._sim_ns if self._use_sim_time else received_ns, topic, data))
+        if self._use_sim_time and self._sim_ns != sim_before:
+            self.get_clock().set_ros_time_override(Time(nanoseconds=self._sim_ns))
+        return self._write(stamped, final=False)
+
+    def _write(self, stamped: list[tuple[int, str, bytes]], final: bool) -> int:
+        """Write messages in a canonical order.
+
+        With sim time, the messages of one instant (log time) arrive in an order that depends
+        on which node the executor served first; they are held until a newer ``/clock`` shows
+        the instant is complete, then written sorted by (log time, topic), each topic in its
+        own order (a stable sort). So the same run gives the same file, byte for byte.
+        """
+        if self._use_sim_time:
+            held = self._held + stamped
+            cut = self._sim_ns if not final else None
+            ready = [m for m in held if cut is None or m[0] < cut]
+            self._held = [m for m in held if cut is not None and m[0] >= cut]
+            ready.sort(key=lambda m: (m[0], m[1]))
+        else:
+            ready = stamped
+        for log_time, topic, data in ready:
             if not self.bag.has_topic(topic):
                 offered = self._discovered_qos(topic) or self._offered.get(topic, [])
                 self.bag.add_topic(topic, self._types[topic], offered)
             self.bag.write(topic, log_time, data)
-            written += 1
-        if self._use_sim_time and self._sim_ns != sim_before:
-            self.get_clock().set_ros_time_override(Time(nanoseconds=self._sim_ns))
-        return written
+        return len(ready)
 
     def _on_poll_timer(self) -> None:
         if not self._closed:
@@ -360,6 +379,7 @@ class RecorderNode(Node):
             self.poll()  # what arrived since the last poll
         except Exception as err:  # e.g. handles gone after shutdown
             print(f"[WARN] [{self.get_name()}]: last poll failed ({err!r})", file=sys.stderr)
+        self._write([], final=True)  # the last instant, held until now
         self._closed = True
         for topic, msgtype in self._types.items():
             if not self.bag.has_topic(topic):
