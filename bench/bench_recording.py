@@ -1,0 +1,104 @@
+"""Recording benchmark: what the recorder costs a lockstep run, and what analysis costs.
+
+    python bench/bench_recording.py [--seconds 6] [--repeats 2]
+
+In one run, alternating (so machine noise hits both alike): the full lockstep graph (plant +
+planner + 2 controllers, EventsExecutor, default controller, pick-and-place start) without
+and with ``mm_recorder`` in the same executor. Prints wall times, the overhead ratio (target:
+recording adds at most 30 %), the recorder's throughput (messages written per wall second with
+the full graph running), and the analysis time per million messages of the recorded bag
+(``mm_control.analysis.load_run`` + ``analyze``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+
+import rclpy
+from rclpy.parameter import Parameter
+
+from mm_control import analysis
+from mm_control.graph import LockstepGraph
+from mm_control.scenarios import pick_and_place
+from mm_msgs_py.recorder_node import RecorderNode
+
+
+def run(seconds: float, bag: Path | None, tag: str) -> tuple[float, int]:
+    scenario = pick_and_place()
+    scenario = type(scenario)(**{**scenario.__dict__, "duration": seconds})
+    ns = f"/bench_rec_{tag}"
+    extra = []
+    if bag is not None:
+        extra.append(
+            RecorderNode(
+                namespace=ns,
+                parameter_overrides=[
+                    Parameter("output", value=str(bag)),
+                    Parameter("use_sim_time", value=True),
+                ],
+            )
+        )
+    graph = LockstepGraph(scenario, namespace=ns, extra_nodes=extra)
+    try:
+        graph.run()
+    finally:
+        graph.shutdown()
+    written = extra[0].bag.message_count if extra else 0
+    return graph.wall_time, written
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=6.0, help="plant time per run [s]")
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="mm_bench_rec_"))
+    plain, recorded, written, bags = [], [], 0, []
+    rclpy.init()
+    try:
+        for i in range(args.repeats):
+            plain.append(run(args.seconds, None, f"p{i}")[0])
+            bag = tmp / f"bag{i}"
+            wall, written = run(args.seconds, bag, f"r{i}")
+            recorded.append(wall)
+            bags.append(bag)
+    finally:
+        rclpy.try_shutdown()
+    t0 = time.perf_counter()
+    run_data = analysis.load_run(bags[-1])
+    analysis.analyze(run_data)
+    t_analysis = time.perf_counter() - t0
+    best_plain, best_rec = min(plain), min(recorded)
+    overhead = best_rec / best_plain - 1.0
+    print(
+        f"lockstep graph, {args.seconds:g} s of pick-and-place, EventsExecutor, best of "
+        f"{args.repeats}"
+    )
+    print(f"  without recorder  {best_plain:7.3f} s wall  ({args.seconds / best_plain:5.2f}x RT)")
+    print(f"  with recorder     {best_rec:7.3f} s wall  ({args.seconds / best_rec:5.2f}x RT)")
+    print(
+        f"  overhead          {overhead * 100:7.1f} %   target <= 30 %: "
+        f"{'ok' if overhead <= 0.30 else 'MISS'}"
+    )
+    print(
+        f"  recorder          {written} messages, {written / best_rec:8.0f} msg/s written "
+        "with the full graph running"
+    )
+    print(
+        f"  analysis          {t_analysis:7.3f} s for {written} messages = "
+        f"{t_analysis / written * 1e6:6.2f} s per million messages"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
