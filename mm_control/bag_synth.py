@@ -38,6 +38,7 @@ from mm_control.planner import CubicPlan, ViaPoint
 from mm_control.scenarios import DEG, Scenario, balance_point, pick_and_place
 from mm_msgs_py import topics
 from mm_msgs_py.messages import FEEDBACK_NAMES, GROUND_TRUTH_NAMES
+from mm_sim.diagnostics import plant_statuses
 from mm_sim.params import InitialConditions, PlantParams
 from mm_sim.plant import JointPlant
 
@@ -236,68 +237,17 @@ class RunBagWriter:
 
     def _diagnostics(self, plant: JointPlant, ns: int) -> Any:
         """The amplifier, rating and hard-stop statuses ``mm_plant`` publishes."""
-        DS, status = self._DiagStatus, plant.status
-        out = []
-        for label, amp, rating in (
-            ("micro", plant.micro_amplifier, status.micro),
-            ("macro", plant.macro_amplifier, status.macro),
-        ):
-            s = amp.status
-            warn = s.current_limit < amp.params.surge_current or s.invalid_commands
-            out.append(
-                self._status(
-                    f"mm_plant: {label} amplifier",
-                    DS.WARN if warn else DS.OK,
-                    "current limit / clamp / invalid",
-                    current_limit_A=s.current_limit,
-                    surge_budget_s=s.surge_budget,
-                    current_limited_periods=s.current_limited_periods,
-                    clamped_commands=s.clamped_commands,
-                    invalid_commands=s.invalid_commands,
-                    longest_run_above_continuous_s=s.longest_run_above_continuous,
-                )
+        out = [
+            self._DiagStatus(
+                level=r.level,
+                name=r.name,
+                message=r.message,
+                hardware_id="mm_arm",
+                values=[self._KeyValue(key=k, value=v) for k, v in r.key_values()],
             )
-            over = rating.time_over_speed > 0 or rating.time_over_torque > 0
-            out.append(
-                self._status(
-                    f"mm_plant: {label} motor ratings",
-                    DS.WARN if over else DS.OK,
-                    "rated speed / continuous torque exceeded" if over else "within ratings",
-                    peak_speed_rad_s=rating.peak_speed,
-                    rated_speed_rad_s=rating.rated_speed,
-                    time_over_speed_s=rating.time_over_speed,
-                    peak_torque_Nm=rating.peak_torque,
-                    rms_torque_Nm=rating.rms_torque,
-                    rated_torque_Nm=rating.rated_torque,
-                    time_over_torque_s=rating.time_over_torque,
-                )
-            )
-        c = status.contacts
-        contact = c.link_contact or c.nut_contact
-        out.append(
-            self._status(
-                "mm_plant: hard stops",
-                DS.WARN if contact else DS.OK,
-                "in contact" if contact else "free",
-                link_contact=c.link_contact,
-                nut_contact=c.nut_contact,
-                link_contact_time_s=c.link_contact_time,
-                nut_contact_time_s=c.nut_contact_time,
-            )
-        )
+            for r in plant_statuses(plant)
+        ]
         return self._DiagArray(header=self._header(ns), status=out)
-
-    def _status(self, name: str, level: int, message: str, **values: Any) -> Any:
-        return self._DiagStatus(
-            level=level,
-            name=name,
-            message=message,
-            hardware_id="mm_arm",
-            values=[
-                self._KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
-                for k, v in values.items()
-            ],
-        )
 
 
 def write_run_bag(

@@ -170,6 +170,23 @@ class ClosedLoopResult:
         return out
 
 
+def hardware_limits(plant: JointPlant) -> dict[str, Any]:
+    """The ClosedLoopResult fields that describe the hardware (and the surges it saw)."""
+    p, amp = plant.params, plant.params.amplifier
+    return {
+        "longest_surge": (
+            plant.micro_amplifier.status.longest_run_above_continuous,
+            plant.macro_amplifier.status.longest_run_above_continuous,
+        ),
+        "rated_torque": (p.micro.rated_torque, p.macro.rated_torque),
+        "rated_speed": (p.micro.rated_speed, p.macro.rated_speed),
+        "max_voltage": amp.max_voltage,
+        "continuous_current": amp.continuous_current,
+        "surge_current": amp.surge_current,
+        "surge_duration": amp.surge_duration,
+    }
+
+
 def run_closed_loop(
     plant: JointPlant,
     plan: CubicPlan,
@@ -275,7 +292,6 @@ def run_closed_loop(
             )
         if k < n_steps - 1:
             plant.step(v_m, v_M)
-    amp = p.amplifier
     return ClosedLoopResult(
         t=rec[:, 0],
         phi=rec[:, 1],
@@ -289,16 +305,7 @@ def run_closed_loop(
         speeds=rec[:, 11:13],
         torques=rec[:, 13:15],
         nut_speed=rec[:, 15],
-        longest_surge=(
-            plant.micro_amplifier.status.longest_run_above_continuous,
-            plant.macro_amplifier.status.longest_run_above_continuous,
-        ),
-        rated_torque=(p.micro.rated_torque, p.macro.rated_torque),
-        rated_speed=(p.micro.rated_speed, p.macro.rated_speed),
-        max_voltage=amp.max_voltage,
-        continuous_current=amp.continuous_current,
-        surge_current=amp.surge_current,
-        surge_duration=amp.surge_duration,
+        **hardware_limits(plant),
         wall_time=time.perf_counter() - wall0,
         extras={
             "sliding": sliding,

@@ -26,7 +26,7 @@ from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
 from mm_control.balancing_node import BalancingNode
-from mm_control.closed_loop import ClosedLoopResult
+from mm_control.closed_loop import ClosedLoopResult, hardware_limits
 from mm_control.planner_node import PlannerNode
 from mm_control.scenarios import Scenario
 from mm_control.tracking_node import TrackingNode
@@ -177,11 +177,10 @@ class LockstepGraph:
         truth = np.array([row for row in self._truth if row[0] in self._tracking_rows])
         trk = np.array([self._tracking_rows[int(ns)] for ns in truth[:, 0]])
         p = self.plant.params
-        lk, amp = p.link, p.amplifier
+        lk = p.link
         balance_gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
         currents = truth[:, 4:6]
         torques = currents * np.array([p.micro.torque_constant, p.macro.torque_constant])
-        status = self.plant.plant
         return ClosedLoopResult(
             t=truth[:, 0] * 1e-9,
             phi=truth[:, 1],
@@ -195,16 +194,7 @@ class LockstepGraph:
             speeds=truth[:, 6:8],
             torques=torques,
             nut_speed=truth[:, 8],
-            longest_surge=(
-                status.micro_amplifier.status.longest_run_above_continuous,
-                status.macro_amplifier.status.longest_run_above_continuous,
-            ),
-            rated_torque=(p.micro.rated_torque, p.macro.rated_torque),
-            rated_speed=(p.micro.rated_speed, p.macro.rated_speed),
-            max_voltage=amp.max_voltage,
-            continuous_current=amp.continuous_current,
-            surge_current=amp.surge_current,
-            surge_duration=amp.surge_duration,
+            **hardware_limits(self.plant.plant),
             wall_time=self.wall_time,
         )
 

@@ -35,6 +35,7 @@ from mm_msgs_py.node_runtime import PeerTimeoutError, run_node
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
+from mm_sim.diagnostics import StatusReport, plant_statuses
 from mm_sim.params import InitialConditions, PlantParams, SensorParams
 from mm_sim.plant import JointPlant
 
@@ -359,83 +360,30 @@ class PlantNode(Node):
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         arr = DiagnosticArray()
         ns_to_stamp(stamp_ns, arr.header.stamp)
-        plant, status = self.plant, self.plant.status
-        for label, amp, rating in (
-            ("micro", plant.micro_amplifier, status.micro),
-            ("macro", plant.macro_amplifier, status.macro),
-        ):
-            s = amp.status
-            level = DiagnosticStatus.OK
-            if s.current_limit < amp.params.surge_current or s.invalid_commands:
-                level = DiagnosticStatus.WARN
+        timing = StatusReport(
+            "mm_plant: timing",
+            0,
+            self.mode,
+            {
+                "resends": self.resends,
+                "overruns": self.overruns,
+                "late_micro_commands": self.late_commands[0],
+                "late_macro_commands": self.late_commands[1],
+                "watchdog_trips": self.watchdog_trips,
+                "watchdog_active": self._watchdog_active,
+            },
+        )
+        for report in [*plant_statuses(self.plant), timing]:
             arr.status.append(
-                _status(
-                    f"mm_plant: {label} amplifier",
-                    level,
-                    "current limit / clamp / invalid",
-                    current_limit_A=s.current_limit,
-                    surge_budget_s=s.surge_budget,
-                    current_limited_periods=s.current_limited_periods,
-                    clamped_commands=s.clamped_commands,
-                    invalid_commands=s.invalid_commands,
-                    longest_run_above_continuous_s=s.longest_run_above_continuous,
+                DiagnosticStatus(
+                    level=bytes([report.level]),
+                    name=report.name,
+                    message=report.message,
+                    hardware_id="mm_arm",
+                    values=[KeyValue(key=k, value=v) for k, v in report.key_values()],
                 )
             )
-            over = rating.time_over_speed > 0 or rating.time_over_torque > 0
-            arr.status.append(
-                _status(
-                    f"mm_plant: {label} motor ratings",
-                    DiagnosticStatus.WARN if over else DiagnosticStatus.OK,
-                    "rated speed / continuous torque exceeded" if over else "within ratings",
-                    peak_speed_rad_s=rating.peak_speed,
-                    rated_speed_rad_s=rating.rated_speed,
-                    time_over_speed_s=rating.time_over_speed,
-                    peak_torque_Nm=rating.peak_torque,
-                    rms_torque_Nm=rating.rms_torque,
-                    rated_torque_Nm=rating.rated_torque,
-                    time_over_torque_s=rating.time_over_torque,
-                )
-            )
-        c = status.contacts
-        arr.status.append(
-            _status(
-                "mm_plant: hard stops",
-                DiagnosticStatus.WARN
-                if (c.link_contact or c.nut_contact)
-                else DiagnosticStatus.OK,
-                "in contact" if (c.link_contact or c.nut_contact) else "free",
-                link_contact=c.link_contact,
-                nut_contact=c.nut_contact,
-                link_contact_time_s=c.link_contact_time,
-                nut_contact_time_s=c.nut_contact_time,
-            )
-        )
-        arr.status.append(
-            _status(
-                "mm_plant: timing",
-                DiagnosticStatus.OK,
-                self.mode,
-                resends=self.resends,
-                late_micro_commands=self.late_commands[0],
-                late_macro_commands=self.late_commands[1],
-                watchdog_trips=self.watchdog_trips,
-                watchdog_active=self._watchdog_active,
-            )
-        )
         self._diag_pub.publish(arr)
-
-
-def _status(name: str, level: bytes, message: str, **values: Any) -> DiagnosticStatus:
-    return DiagnosticStatus(
-        level=level,
-        name=name,
-        message=message,
-        hardware_id="mm_arm",
-        values=[
-            KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
-            for k, v in values.items()
-        ],
-    )
 
 
 def main(args: list[str] | None = None) -> int:
