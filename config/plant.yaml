@@ -15,6 +15,8 @@
     velocity_filter_time_constant: 0.002   # s; 0 = off
     current_noise_std: 0.005     # A; 0 = off
     startup_timeout: 0.0         # s; 0 = wait for peers forever
+    min_feedback_subscribers: 1  # wait for this many feedback subscribers before sample 0
+    start_delay: 0.25            # s wall: let discovery settle after the peers are found
     peer_timeout: 10.0           # s wall: lockstep error when a command is this late
     resend_period: 0.2           # s wall: re-send an unanswered sample
     watchdog_timeout: 0.05       # s: realtime amplifier watchdog

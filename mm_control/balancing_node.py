@@ -30,7 +30,8 @@ class BalancingNode(ControllerNode):
         self.create_subscription(
             Float64, topics.MASS_ESTIMATE, self._on_mass_estimate, qos_for(topics.MASS_ESTIMATE)
         )
-        if hasattr(self.law, "set_plan"):  # the macro tracks the link too (chapter 3)
+        self.follows_plan = hasattr(self.law, "set_plan")  # chapter 3: the macro tracks too
+        if self.follows_plan:
             self.follow_trajectory(self.law.set_plan)
 
     def _on_mass_estimate(self, msg: Float64) -> None:

@@ -69,14 +69,12 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
         plant = graph.plant
         try:
             while not plant.finished:
-                graph.executor.spin_once(timeout_sec=0.1)
+                graph.spin_once(0.1)
                 now = time.perf_counter()
                 if now - last > 0.25:
                     last = now
                     _progress(spec, plant.plant.time, now - wall0)
             _progress(spec, plant.plant.time, time.perf_counter() - wall0, done=True)
-            for _ in range(20):  # let the last samples reach the recorder
-                graph.executor.spin_once(timeout_sec=0.01)
         finally:
             graph.shutdown()  # closes the bag
     finally:

@@ -94,13 +94,20 @@ class LockstepGraph:
             Parameter(k, value=v) for k, v in (controller_overrides or {}).items()
         ]
         ns = {"namespace": namespace} if namespace else {}
-        self.plant = PlantNode(
-            parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()], **ns
-        )
         self.planner = PlannerNode(parameter_overrides=sim_time, **ns)
         self.tracking = TrackingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
         self.balancing = BalancingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
         self.driver = ScenarioDriver(**ns)
+        # The plant starts once every feedback listener here is matched, so each gets
+        # sample 0 itself (the same run then records the same stream).
+        listeners = [self.planner, self.tracking, self.balancing, *extra_nodes]
+        plant_params["min_feedback_subscribers"] = sum(
+            any(sub.topic_name.endswith("/" + topics.MOTOR_FEEDBACK) for sub in n.subscriptions)
+            for n in listeners
+        )
+        self.plant = PlantNode(
+            parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()], **ns
+        )
         self.nodes: list[Node] = [
             self.plant,
             self.planner,
@@ -115,18 +122,29 @@ class LockstepGraph:
         self._goals = [(0.0, scenario.start_goal)] if scenario.start_goal else []
         self._goals += list(scenario.goals)
         self._payloads = sorted(scenario.payload_changes)
+        self._expected_plans = 1  # the planner's hold plan, made on the first feedback
         self._truth: list[tuple] = []
         self._tracking_rows: dict[int, tuple[float, float]] = {}
         self.plant.on_sample = self._on_sample
         self.wall_time = 0.0
 
     # --- events and recording (called by the plant before each sample) ----------------------
-    def _on_sample(self, plant: JointPlant) -> None:
+    def _plans_settled(self) -> bool:
+        """Every goal sent so far is planned (or rejected) and the plan reached the
+        controllers that follow it."""
+        planner = self.planner
+        if planner.plans_published + len(planner.rejected) < self._expected_plans:
+            return False
+        followers = [self.tracking] + ([self.balancing] if self.balancing.follows_plan else [])
+        return all(f.plans_received >= planner.plans_published for f in followers)
+
+    def _on_sample(self, plant: JointPlant) -> bool:
         t, period = plant.time, plant.period
         while self._goals and t >= max(self._goals[0][0] - GOAL_LEAD, period) - 1e-9:
             when, points = self._goals.pop(0)
             goal = [GoalPoint(p.position, p.time_from_start, p.velocity) for p in points]
             self.driver.send(max(when, t + period), goal)
+            self._expected_plans += 1
         while self._payloads and t >= self._payloads[0][0] - 1e-9:
             mass = self._payloads.pop(0)[1]
             result = self.plant.set_parameters([Parameter("payload_mass", value=mass)])[0]
@@ -154,6 +172,9 @@ class LockstepGraph:
                 state.voltage,
                 self.balancing.law.state.voltage if self.balancing.law.state else 0.0,
             )
+        # Sample k is held back until every plan asked for is out and in place, so a plan
+        # (and its recording) lands at the same sample in every run: lockstep determinism.
+        return plant.step_index == 0 or self._plans_settled()
 
     # --- running -------------------------------------------------------------------------------
     def run(self, timeout: float = 600.0) -> ClosedLoopResult:
@@ -163,9 +184,15 @@ class LockstepGraph:
         while not self.plant.finished:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"scenario {self.scenario.name} did not finish in {timeout} s")
-            self.executor.spin_once(timeout_sec=0.1)
+            self.spin_once(0.1)
         self.wall_time = time.perf_counter() - wall0
         return self._result()
+
+    def spin_once(self, timeout: float = 0.1) -> None:
+        """One executor step; then release a held-back sample once its plans are in place."""
+        self.executor.spin_once(timeout_sec=timeout)
+        if self.plant.gated and self._plans_settled():
+            self.plant.release_sample()
 
     def shutdown(self) -> None:
         for node in self.nodes:

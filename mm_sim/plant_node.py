@@ -58,6 +58,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "velocity_filter_time_constant": (0.002, "back-EMF velocity filter [s]; 0 = off"),
     "current_noise_std": (0.005, "noise on the measured current [A]; 0 = off"),
     "startup_timeout": (0.0, "lockstep: fail if peers are missing this long [s]; 0 = wait"),
+    "min_feedback_subscribers": (1, "wait for this many feedback subscribers before sample 0"),
+    "start_delay": (0.25, "wait this long [s wall] after the peers are found, before sample 0"),
     "peer_timeout": (10.0, "lockstep: fail when a command is this late [s wall]"),
     "resend_period": (0.2, "lockstep: re-send an unanswered sample after this [s wall]"),
     "watchdog_timeout": (0.05, "realtime: zero the amplifiers after this without commands [s]"),
@@ -71,7 +73,15 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
     for name in POSITIVE_WALL_TIMES:
         if not isinstance(values[name], (int, float)) or not values[name] > 0:
             raise ParameterError(f"{name} = {values[name]!r} s must be a number > 0")
-    for name in ("startup_timeout", "duration"):
+    if (
+        not isinstance(values["min_feedback_subscribers"], int)
+        or values["min_feedback_subscribers"] < 1
+    ):
+        raise ParameterError(
+            f"min_feedback_subscribers = {values['min_feedback_subscribers']!r} must be an "
+            "integer >= 1"
+        )
+    for name in ("startup_timeout", "duration", "start_delay"):
         if not isinstance(values[name], (int, float)) or not values[name] >= 0:
             raise ParameterError(f"{name} = {values[name]!r} s must be a number >= 0")
     if values["mode"] not in MODES:
@@ -111,12 +121,17 @@ class PlantNode(Node):
         self._peer_timeout = float(values["peer_timeout"])
         self._resend_period = float(values["resend_period"])
         self._watchdog_timeout = float(values["watchdog_timeout"])
+        self._min_subscribers = int(values["min_feedback_subscribers"])
+        self._start_delay = float(values["start_delay"])
+        self._peers_found_at: float | None = None
         self.plant = JointPlant(self.params, initial, seed=values["seed"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.finished = False
         # In-process hook, called with the plant just before each new sample goes out (a
         # scenario runner injects its timed events here); None for a plain node.
-        self.on_sample: Callable[[JointPlant], None] | None = None
+        # Returning False holds the sample back until ``release_sample()``.
+        self.on_sample: Callable[[JointPlant], bool | None] | None = None
+        self.gated = False
 
         self._feedback_pub = self.create_publisher(
             JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
@@ -230,8 +245,12 @@ class PlantNode(Node):
     # --- lockstep ----------------------------------------------------------------------
     def _peers_missing(self) -> list[str]:
         missing = []
-        if self._feedback_pub.get_subscription_count() == 0:
-            missing.append(f"a subscriber on {self._feedback_pub.topic_name}")
+        have = self._feedback_pub.get_subscription_count()
+        if have < self._min_subscribers:
+            missing.append(
+                f"{self._min_subscribers - have} more subscriber(s) on "
+                f"{self._feedback_pub.topic_name}"
+            )
         for topic in (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND):
             if self.count_publishers(self.resolve_topic_name(topic)) == 0:
                 missing.append(f"a publisher on {self.resolve_topic_name(topic)}")
@@ -243,7 +262,11 @@ class PlantNode(Node):
             return
         if not self.started:
             missing = self._peers_missing()
-            if not missing:
+            if not missing and self._peers_found_at is None:
+                # discovery completes on both sides a little later: let it settle, so every
+                # subscriber gets sample 0 itself rather than a re-send
+                self._peers_found_at = now
+            if not missing and now - self._peers_found_at >= self._start_delay:
                 self.started = True
                 self.get_logger().info(f"peers found: starting {self.mode} at t=0")
                 if self.mode == "realtime":
@@ -255,6 +278,9 @@ class PlantNode(Node):
                     )
                 self._publish_sample()
                 return
+            if not missing:
+                return
+            self._peers_found_at = None
             waited = now - self._created
             if self._startup_timeout and waited > self._startup_timeout:
                 raise PeerTimeoutError(
@@ -264,7 +290,7 @@ class PlantNode(Node):
                 self._last_wait_log = now
                 self.get_logger().info("waiting for " + ", ".join(missing))
             return
-        if self.mode == "realtime":
+        if self.mode == "realtime" or self.gated:
             return
         waited = now - self._sent_wall
         if waited > self._peer_timeout:
@@ -338,12 +364,23 @@ class PlantNode(Node):
         return self._rt_start_ns + self.plant.stamp_ns
 
     def _publish_sample(self, resend: bool = False) -> None:
-        stamp = self._stamp_ns()
         if not resend:
             self.resends_for_sample = 0
         self._sent_wall = time.monotonic() if not resend else self._sent_wall
-        if self.on_sample is not None and not resend:
-            self.on_sample(self.plant)
+        if self.on_sample is not None and not resend and self.on_sample(self.plant) is False:
+            self.gated = True  # the in-process runner holds this sample back for now
+            return
+        self._emit(resend)
+
+    def release_sample(self) -> None:
+        """Publish the sample the ``on_sample`` hook held back (no-op if none)."""
+        if self.gated:
+            self.gated = False
+            self._sent_wall = time.monotonic()
+            self._emit(resend=False)
+
+    def _emit(self, resend: bool) -> None:
+        stamp = self._stamp_ns()
         if self._clock_pub is not None and not resend:
             ns_to_stamp(stamp, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)
