@@ -3,7 +3,7 @@
     python bench/bench_recording.py [--seconds 6] [--repeats 2]
 
 In one run, alternating (so machine noise hits both alike): the full lockstep graph (plant +
-planner + 2 controllers, EventsExecutor, default controller, pick-and-place start) without
+planner + 2 controllers, either executor, default controller, pick-and-place start) without
 and with ``mm_recorder`` in the same executor. Prints wall times, the overhead ratio (target:
 recording adds at most 30 %), the recorder's throughput (messages written per wall second with
 the full graph running), and the analysis time per million messages of the recorded bag
@@ -32,7 +32,7 @@ from mm_control.scenarios import pick_and_place
 from mm_msgs_py.recorder_node import RecorderNode
 
 
-def run(seconds: float, bag: Path | None, tag: str) -> tuple[float, int]:
+def run(seconds: float, bag: Path | None, tag: str, executor: str) -> tuple[float, int]:
     scenario = pick_and_place()
     scenario = type(scenario)(**{**scenario.__dict__, "duration": seconds})
     ns = f"/bench_rec_{tag}"
@@ -47,7 +47,7 @@ def run(seconds: float, bag: Path | None, tag: str) -> tuple[float, int]:
                 ],
             )
         )
-    graph = LockstepGraph(scenario, namespace=ns, extra_nodes=extra)
+    graph = LockstepGraph(scenario, namespace=ns, extra_nodes=extra, executor=executor)
     try:
         graph.run()
     finally:
@@ -60,15 +60,16 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=6.0, help="plant time per run [s]")
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--executor", default="events", choices=("events", "single"))
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="mm_bench_rec_"))
     plain, recorded, written, bags = [], [], 0, []
     rclpy.init()
     try:
         for i in range(args.repeats):
-            plain.append(run(args.seconds, None, f"p{i}")[0])
+            plain.append(run(args.seconds, None, f"p{i}", args.executor)[0])
             bag = tmp / f"bag{i}"
-            wall, written = run(args.seconds, bag, f"r{i}")
+            wall, written = run(args.seconds, bag, f"r{i}", args.executor)
             recorded.append(wall)
             bags.append(bag)
     finally:
@@ -80,7 +81,7 @@ def main() -> int:
     best_plain, best_rec = min(plain), min(recorded)
     overhead = best_rec / best_plain - 1.0
     print(
-        f"lockstep graph, {args.seconds:g} s of pick-and-place, EventsExecutor, best of "
+        f"lockstep graph, {args.seconds:g} s of pick-and-place, {args.executor} executor, best of "
         f"{args.repeats}"
     )
     print(f"  without recorder  {best_plain:7.3f} s wall  ({args.seconds / best_plain:5.2f}x RT)")
