@@ -41,6 +41,8 @@ class HBridge:
         self.period = period
         self._recovery_rate = params.surge_duration / params.surge_recovery_time
         self._v_max = params.max_voltage
+        self._full = params.surge_duration
+        self._quiet_current = params.continuous_current * (1.0 + AT_LIMIT_RTOL)
         self._continuous_only = False
         self.status = AmplifierStatus(
             current_limit=params.surge_current, surge_budget=params.surge_duration
@@ -64,7 +66,11 @@ class HBridge:
 
     def end_period(self, current: float, limited: bool) -> None:
         """Book one period that ended with ``current`` [A]; update the budget and the limit."""
-        p, s, h = self.params, self.status, self.period
+        s = self.status
+        if not limited and abs(current) <= self._quiet_current and s.surge_budget >= self._full:
+            s.time_above_continuous = 0.0  # the common case: nothing else changes
+            return
+        p, h = self.params, self.period
         if limited:
             s.current_limited_periods += 1
         if abs(current) > p.continuous_current * (1.0 + AT_LIMIT_RTOL):

@@ -90,6 +90,8 @@ class ExponentialIntegrator:
         self._lead = tr.screw_lead
         self._krn = lk.spring_stiffness * lk.spring_radius * self._lead / self._kG
         self._cache: dict[tuple[float, int, int], _StepMatrices] = {}
+        self._last_end: list[float] | None = None
+        self.last_modes: tuple[int, int] = (0, 0)  # contact modes of the last step's end
         self.set_payload_mass(payload_mass)
 
     # --- model ----------------------------------------------------------------------
@@ -113,6 +115,8 @@ class ExponentialIntegrator:
             for m, stop in ((-1, st.nut_min), (1, st.nut_max))
         }
         self._cache.clear()
+        self._last_key: tuple[float, bool, bool] | None = None
+        self._last_mats: _StepMatrices | None = None
 
     def _linear_model(self, link_contact: bool, nut_contact: bool):
         """(A at sigma = 0, d A / d sigma, B) for the given contact mode."""
@@ -159,10 +163,13 @@ class ExponentialIntegrator:
 
     def _matrices(self, h: float, link_mode: int, nut_mode: int) -> _StepMatrices:
         key = (h, link_mode != 0, nut_mode != 0)
+        if key == self._last_key:
+            return self._last_mats
         mats = self._cache.get(key)
         if mats is None:
             mats = _StepMatrices(*self._linear_model(key[1], key[2]), h)
             self._cache[key] = mats
+        self._last_key, self._last_mats = key, mats
         return mats
 
     # --- contact modes -------------------------------------------------------------------------
@@ -178,14 +185,18 @@ class ExponentialIntegrator:
     # --- stepping ----------------------------------------------------------------------
     def step(self, x: list[float], v_micro: float, v_macro: float, h: float) -> list[float]:
         """The state after h seconds of constant applied voltages (a new list)."""
-        modes = self.contact_modes(x)
+        # the modes of the state this step starts from are usually those of the last step's end
+        modes = self.last_modes if x is self._last_end else self.contact_modes(x)
         x_new = self._etd2(x, v_micro, v_macro, h, modes)
-        if self.contact_modes(x_new) == modes:
-            return x_new
-        hs = h / SUBSTEPS
-        for _ in range(SUBSTEPS):
-            x = self._etd2(x, v_micro, v_macro, hs, self.contact_modes(x))
-        return x
+        end_modes = self.contact_modes(x_new)
+        if end_modes != modes:
+            hs = h / SUBSTEPS
+            x_new = x
+            for _ in range(SUBSTEPS):
+                x_new = self._etd2(x_new, v_micro, v_macro, hs, self.contact_modes(x_new))
+            end_modes = self.contact_modes(x_new)
+        self._last_end, self.last_modes = x_new, end_modes
+        return x_new
 
     def _etd2(
         self, x: list[float], v_m: float, v_M: float, h: float, modes: tuple[int, int]

@@ -115,6 +115,12 @@ class JointPlant:
         self._applied = (0.0, 0.0)
         self._commanded = (0.0, 0.0)
         self._inductive = params.inductive
+        self._electrics = (  # k_b and R of both motors, for the hot path
+            params.micro.back_emf_constant,
+            params.micro.resistance,
+            params.macro.back_emf_constant,
+            params.macro.resistance,
+        )
         self._sample(*self._currents(self._x, 0.0, 0.0))
 
     # --- inputs ----------------------------------------------------------------------
@@ -136,9 +142,9 @@ class JointPlant:
         clamped_m, clamped_M = v_m, v_M
         lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
         if not self._inductive:  # the algebraic current jumps with V: bound it at the start too
-            mi, ma = self.params.micro, self.params.macro
-            v_m = _bound(v_m, mi.back_emf_constant * x0[BETA_RATE], mi.resistance * lim_m)
-            v_M = _bound(v_M, ma.back_emf_constant * x0[THETA_RATE], ma.resistance * lim_M)
+            kb_m, R_m, kb_M, R_M = self._electrics
+            v_m = _bound(v_m, kb_m * x0[BETA_RATE], R_m * lim_m)
+            v_M = _bound(v_M, kb_M * x0[THETA_RATE], R_M * lim_M)
         x = self._integrator.step(x0, v_m, v_M, h)
         i_m, i_M = self._currents(x, v_m, v_M)
         for _ in range(LIMIT_ITERATIONS):
@@ -221,11 +227,8 @@ class JointPlant:
     def _currents(self, x: list[float], v_m: float, v_M: float) -> tuple[float, float]:
         if self._inductive:
             return x[MICRO_CURRENT], x[MACRO_CURRENT]
-        mi, ma = self.params.micro, self.params.macro
-        return (
-            (v_m - mi.back_emf_constant * x[BETA_RATE]) / mi.resistance,
-            (v_M - ma.back_emf_constant * x[THETA_RATE]) / ma.resistance,
-        )
+        kb_m, R_m, kb_M, R_M = self._electrics
+        return (v_m - kb_m * x[BETA_RATE]) / R_m, (v_M - kb_M * x[THETA_RATE]) / R_M
 
     def _limited_voltage(
         self, x0: list[float], motor: int, v: float, i: float, lim: float
@@ -251,7 +254,7 @@ class JointPlant:
         st.micro.book(x[BETA_RATE], p.micro.torque_constant * i_m, h)
         st.macro.book(x[THETA_RATE], p.macro.torque_constant * i_M, h)
         c = st.contacts
-        link, nut = self._integrator.contact_modes(x)
+        link, nut = self._integrator.last_modes
         c.link_contact, c.nut_contact = link != 0, nut != 0
         if link:
             c.link_contact_time += h
@@ -262,14 +265,16 @@ class JointPlant:
         x = self._x
         v_m, v_M = self._applied
         ms, Ms = self._micro_sensors, self._macro_sensors
-        self._feedback = MotorFeedback(
-            stamp_ns=self.stamp_ns,
-            micro_counts=ms.counts(x[BETA]),
-            macro_counts=Ms.counts(x[THETA]),
-            micro_velocity=ms.velocity(v_m, i_m),
-            macro_velocity=Ms.velocity(v_M, i_M),
-            micro_current=ms.current(i_m),
-            macro_current=Ms.current(i_M),
+        w_m, c_m = ms.measure(v_m, i_m)
+        w_M, c_M = Ms.measure(v_M, i_M)
+        self._feedback = MotorFeedback(  # positional: this runs every period
+            self.step_index * self.period_ns,
+            ms.counts(x[BETA]),
+            Ms.counts(x[THETA]),
+            w_m,
+            w_M,
+            c_m,
+            c_M,
         )
 
 

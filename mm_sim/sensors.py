@@ -75,6 +75,10 @@ class MotorSensors:
             self._velocity += self._alpha * (v - self._velocity)
         return self._velocity
 
+    def measure(self, v_applied: float, current: float) -> tuple[float, float]:
+        """(back-EMF velocity, measured current) of this sample, in that draw order."""
+        return self.velocity(v_applied, current), self.current(current)
+
     def current(self, current: float) -> float:
         if self._sigma_i > 0.0:
             return current + self._sigma_i * self._noise()
