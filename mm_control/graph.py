@@ -37,6 +37,7 @@ from mm_sim.plant import JointPlant
 from mm_sim.plant_node import PlantNode
 
 GOAL_LEAD = 0.05  # s of plant time between sending a goal and its start
+PUMP_PERIOD = 0.02  # s wall between reads of a pumped node (the recorder's queues hold 1 s)
 EXECUTORS = ("events", "single")
 
 
@@ -117,8 +118,13 @@ class LockstepGraph:
             *extra_nodes,
         ]
         self.executor = make_executor(executor)
+        # A node with ``pump()`` (the recorder) is served by this runner instead of the
+        # executor: its subscriptions are read in batches, at no executor cost per message.
+        self._pumped = [n for n in self.nodes if callable(getattr(n, "pump", None))]
         for node in self.nodes:
-            self.executor.add_node(node)
+            if node not in self._pumped:
+                self.executor.add_node(node)
+        self._last_pump = time.monotonic()
         self._goals = [(0.0, scenario.start_goal)] if scenario.start_goal else []
         self._goals += list(scenario.goals)
         self._payloads = sorted(scenario.payload_changes)
@@ -193,10 +199,16 @@ class LockstepGraph:
         self.executor.spin_once(timeout_sec=timeout)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
+        now = time.monotonic()
+        if self._pumped and now - self._last_pump > PUMP_PERIOD:
+            self._last_pump = now
+            for node in self._pumped:
+                node.pump()
 
     def shutdown(self) -> None:
         for node in self.nodes:
-            self.executor.remove_node(node)
+            if node not in self._pumped:
+                self.executor.remove_node(node)
             node.destroy_node()
         self.executor.shutdown()
 

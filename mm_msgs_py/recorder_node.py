@@ -192,6 +192,8 @@ class RecorderNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._poll_timer = self.create_timer(poll_period, self._on_poll_timer, clock=wall)
         self._discovery_timer = self.create_timer(discovery, self._discover, clock=wall)
+        self._discovery_period = float(discovery)
+        self._last_discovery = time.monotonic()
         self.get_logger().info(
             f"mm_recorder: writing {self.bag.mcap_path}; topics: "
             + (", ".join(sorted(self._recorded_subs)) or "(waiting for matching topics)")
@@ -359,6 +361,20 @@ class RecorderNode(Node):
                 self.bag.add_topic(topic, self._types[topic], offered)
             self.bag.write(topic, log_time, data)
         return len(ready)
+
+    def pump(self) -> int:
+        """What the node's timers do, for an in-process runner that calls this instead of
+        adding the node to its executor (so no message costs an executor callback: the
+        subscriptions' queues are only read here)."""
+        if self._closed:
+            return 0
+        written = self.poll()
+        self.bag.maybe_flush()
+        now = time.monotonic()
+        if now - self._last_discovery > self._discovery_period:
+            self._last_discovery = now
+            self._discover()
+        return written
 
     def _on_poll_timer(self) -> None:
         if not self._closed:
