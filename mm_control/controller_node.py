@@ -29,7 +29,12 @@ from mm_control.measurement import Measurement, MeasurementProcessor
 from mm_control.planner import CubicPlan, PlanningError
 from mm_control.planner_node import knots_to_plan
 from mm_msgs_py import topics
-from mm_msgs_py.messages import MessageFormatError, MotorFeedback, TrajectoryKnots, ns_to_stamp
+from mm_msgs_py.messages import (
+    MessageFormatError,
+    TrajectoryKnots,
+    motor_feedback_from_cdr,
+    ns_to_stamp,
+)
 from mm_msgs_py.parameters import declare_config, read_config
 from mm_msgs_py.qos import STREAM_QOS, qos_for
 from mm_msgs_py.units import Transmission
@@ -68,8 +73,14 @@ class ControllerNode(Node):
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
         self._command = Float64()
         self._state_msg = JointState()
+        # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
+        # a Python JointState (tens of us): this callback runs every period in both nodes
         self.create_subscription(
-            JointState, topics.MOTOR_FEEDBACK, self._on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+            JointState,
+            topics.MOTOR_FEEDBACK,
+            self._on_feedback,
+            qos_for(topics.MOTOR_FEEDBACK),
+            raw=True,
         )
 
     def follow_trajectory(self, apply: Callable[[CubicPlan], None]) -> None:
@@ -118,9 +129,9 @@ class ControllerNode(Node):
                 )
         return SetParametersResult(successful=True)
 
-    def _on_feedback(self, msg: JointState) -> None:
+    def _on_feedback(self, data: bytes) -> None:
         try:
-            fb = MotorFeedback.from_msg(msg)
+            fb = motor_feedback_from_cdr(data)
         except MessageFormatError as err:
             self.get_logger().error(f"bad feedback ignored: {err}", throttle_duration_sec=5.0)
             return

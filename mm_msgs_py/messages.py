@@ -24,6 +24,7 @@ The ROS message packages are imported lazily, so the dataclasses work without RO
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -91,7 +92,8 @@ class MotorFeedback(NamedTuple):
     def to_msg(self, msg: Any | None = None) -> Any:
         msg = msg if msg is not None else _joint_state()
         ns_to_stamp(self.stamp_ns, msg.header.stamp)
-        msg.name = list(FEEDBACK_NAMES)
+        if len(msg.name) != len(FEEDBACK_NAMES):  # a reused message keeps its names
+            msg.name = list(FEEDBACK_NAMES)
         msg.position = [float(self.micro_counts), float(self.macro_counts)]
         msg.velocity = [float(self.micro_velocity), float(self.macro_velocity)]
         msg.effort = [float(self.micro_current), float(self.macro_current)]
@@ -138,7 +140,8 @@ class GroundTruth(NamedTuple):
     def to_msg(self, msg: Any | None = None) -> Any:
         msg = msg if msg is not None else _joint_state()
         ns_to_stamp(self.stamp_ns, msg.header.stamp)
-        msg.name = list(GROUND_TRUTH_NAMES)
+        if len(msg.name) != len(GROUND_TRUTH_NAMES):  # a reused message keeps its names
+            msg.name = list(GROUND_TRUTH_NAMES)
         msg.position = [
             self.link_angle,
             self.nut_position,
@@ -293,3 +296,51 @@ class TrajectoryKnots:
                 float(p.accelerations[0]) if p.accelerations else 0.0 for p in pts
             ),
         )
+
+
+def _align(offset: int, n: int) -> int:
+    # CDR aligns relative to the payload, which starts after the 4-byte encapsulation header
+    return offset + (-(offset - 4)) % n
+
+
+def joint_state_from_cdr(
+    data: bytes,
+) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(stamp_ns, names, position, velocity, effort) of a CDR-serialized sensor_msgs/JointState.
+
+    For raw subscriptions on the per-sample hot path: a struct-level decode costs a few
+    microseconds, where rclpy's conversion to Python message objects costs tens.
+    """
+    if data[1] != 1:  # encapsulation: CDR little endian
+        raise MessageFormatError("JointState: only little-endian CDR is decoded here")
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    (n,) = struct.unpack_from("<I", data, 12)
+    offset = 16 + n  # frame_id string (length includes the NUL)
+    offset = _align(offset, 4)
+    (count,) = struct.unpack_from("<I", data, offset)
+    offset += 4
+    names = []
+    for _ in range(count):
+        offset = _align(offset, 4)
+        (n,) = struct.unpack_from("<I", data, offset)
+        names.append(data[offset + 4 : offset + 3 + n].decode())
+        offset += 4 + n
+    arrays = []
+    for _ in range(3):
+        offset = _align(offset, 4)
+        (n,) = struct.unpack_from("<I", data, offset)
+        offset = _align(offset + 4, 8) if n else offset + 4
+        arrays.append(struct.unpack_from(f"<{n}d", data, offset))
+        offset += 8 * n
+    return sec * 1_000_000_000 + nanosec, tuple(names), arrays[0], arrays[1], arrays[2]
+
+
+def motor_feedback_from_cdr(data: bytes) -> MotorFeedback:
+    """``MotorFeedback.from_msg`` for the raw CDR bytes of a ``motors/feedback`` sample."""
+    try:
+        stamp_ns, names, pos, vel, eff = joint_state_from_cdr(data)
+    except (struct.error, IndexError, UnicodeDecodeError) as err:
+        raise MessageFormatError(f"feedback bytes do not decode as a JointState: {err}") from None
+    if names != FEEDBACK_NAMES or not len(pos) == len(vel) == len(eff) == 2:
+        raise MessageFormatError(f"JointState names {names} != expected {FEEDBACK_NAMES}")
+    return MotorFeedback(stamp_ns, round(pos[0]), round(pos[1]), vel[0], vel[1], eff[0], eff[1])

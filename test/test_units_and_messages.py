@@ -232,3 +232,18 @@ def test_feedback_from_msg_with_short_arrays_raises_message_format_error() -> No
     msg.effort = [1.0]
     with pytest.raises(MessageFormatError):
         MotorFeedback.from_msg(msg)
+
+
+def test_feedback_decodes_from_raw_cdr_exactly_as_from_the_message():
+    serialization = pytest.importorskip("rclpy.serialization")
+    from mm_msgs_py.messages import MessageFormatError, MotorFeedback, motor_feedback_from_cdr
+
+    for fb in (
+        MotorFeedback(0, 0, 0, 0.0, 0.0, 0.0, 0.0),
+        MotorFeedback(123_456_789_012, 37089, -5, 1.5, -2.25, 0.125, -3.0),
+        MotorFeedback(10**15, -(2**40), 2**40, 1e300, -1e-300, float("inf"), 7.0),
+    ):
+        data = serialization.serialize_message(fb.to_msg())
+        assert motor_feedback_from_cdr(data) == fb
+    with pytest.raises(MessageFormatError):
+        motor_feedback_from_cdr(data[:40])
