@@ -1,0 +1,148 @@
+"""The run's signals on the sample grid (``signals`` -> ``Signals``: everything the metrics
+and plots use) and the thresholds of the analysis (``AnalysisConfig``).
+
+The sample grid is the ground truth's stamps. Unstamped topics (Float64) are put on it by log
+time: each sample gets the last message logged at or before its stamp (exact in lockstep, where
+the recorder logs at the sample's sim time; about one period late in real time). The reference
+phi_d is the tracking state's ``reference`` (the plan sampled at the sample, by the controller)
+or, without it, the recorded plans sampled at the sample times. Payload changes are the samples
+at which the ground truth's mass differs from the previous sample's (a change takes effect from
+the period that ends there, so it is detected within one period of the request).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mm_control.run_data import PlanRecord, RunData, Series
+from mm_sim.params import PlantParams
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """Thresholds of the analysis; ``plant`` gives the limits (table 5-3) and constants."""
+
+    plant: PlantParams = field(default_factory=PlantParams)
+    tracking_spec_deg: float = 0.5  # the report's requirement on |phi - phi_d|
+    settling_threshold: float = 0.02  # step_info band, fraction of the final approach
+    settle_band_deg: float = 0.05  # |phi - target| band after the planned end of a move
+    mass_bands: tuple[float, float] = (0.05, 0.01)  # relative bands for the estimate
+    nut_band: float = 1e-3  # m, nut to the true mass's balance point
+    peak_torque_factor: float = 4.0  # report: peak torque limited to 4..5 x continuous
+
+
+@dataclass
+class Signals:
+    """Everything the metrics and plots use, one row per ground-truth sample (SI units)."""
+
+    t: np.ndarray
+    phi: np.ndarray
+    phi_d: np.ndarray
+    a: np.ndarray
+    m_true: np.ndarray
+    m_hat: np.ndarray
+    a_balance_estimate: np.ndarray
+    a_balance_true: np.ndarray
+    v_command: np.ndarray  # (N, 2) the controllers' answer to sample k [V]
+    v_plant_command: np.ndarray  # (N, 2) the command the plant applied over the period ending at k
+    v_applied: np.ndarray  # (N, 2) applied over the period ending at k
+    current: np.ndarray  # (N, 2) true [A]
+    current_limit: np.ndarray  # (N, 2) in force [A]
+    speed: np.ndarray  # (N, 2) beta', theta' [rad/s]
+    torque: np.ndarray  # (N, 2) k_i I_m, k_I I_M [N m]
+    nut_speed: np.ndarray  # a' [m/s]
+    period: float
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.phi - self.phi_d
+
+
+def _on_grid(grid_ns: np.ndarray, series: Series, column: str) -> np.ndarray:
+    """The column's last value at or before each grid stamp (NaN before its first message)."""
+    if column not in series or len(series) == 0:
+        return np.full(len(grid_ns), np.nan)
+    order = np.argsort(series.ns, kind="stable")
+    ns, values = series.ns[order], series[column][order]
+    idx = np.searchsorted(ns, grid_ns, side="right") - 1
+    out = values[np.clip(idx, 0, None)].astype(float)
+    out[idx < 0] = np.nan
+    return out
+
+
+def _first_available(*arrays: np.ndarray) -> np.ndarray:
+    for a in arrays:
+        if np.any(np.isfinite(a)):
+            return a
+    return arrays[-1]
+
+
+def _reference_from_plans(t: np.ndarray, plans: list[PlanRecord], phi: np.ndarray) -> np.ndarray:
+    ref = np.full(len(t), np.nan)
+    if len(phi):
+        ref[:] = phi[0]  # before any plan the controller holds the first angle
+    for i, p in enumerate(plans):
+        t_to = plans[i + 1].t if i + 1 < len(plans) else math.inf
+        mask = (t >= p.t - 1e-12) & (t < t_to - 1e-12)
+        plan = p.plan()
+        ref[mask] = [plan.sample(x).pos for x in t[mask]]
+    return ref
+
+
+def signals(run: RunData, config: AnalysisConfig | None = None) -> Signals:
+    """The run's signals on the ground-truth grid (see the module docstring for the sources)."""
+    cfg = config or AnalysisConfig()
+    p = cfg.plant
+    tr = run.truth
+    grid = tr.ns
+    t = tr.t
+    n = len(t)
+    phi = tr["link_angle"]
+    ref = _on_grid(grid, run.tracking_state, "reference")
+    if not np.any(np.isfinite(ref)):
+        ref = _reference_from_plans(t, run.plans, phi)
+    m_hat = _first_available(
+        _on_grid(grid, run.mass_estimate, "data"),
+        _on_grid(grid, run.tracking_state, "mass_estimate"),
+    )
+
+    def pair(name: str) -> np.ndarray:
+        return np.column_stack([tr[f"micro_{name}"], tr[f"macro_{name}"]])
+
+    plant_cmd = pair("voltage_command")
+    shifted = np.full((n, 2), np.nan)  # truth[k+1] carries the answer to sample k
+    shifted[:-1] = plant_cmd[1:]
+    v_cmd = np.column_stack(
+        [
+            _first_available(
+                _on_grid(grid, cmd, "data"), _on_grid(grid, state, "voltage"), shifted[:, i]
+            )
+            for i, (cmd, state) in enumerate(
+                ((run.micro_command, run.tracking_state), (run.macro_command, run.balancing_state))
+            )
+        ]
+    )
+    current = pair("current")
+    gain = p.link.gravity * p.link.link_length / (p.link.spring_stiffness * p.link.spring_radius)
+    return Signals(
+        t=t,
+        phi=phi,
+        phi_d=ref,
+        a=tr["nut_position"],
+        m_true=tr["payload_mass"],
+        m_hat=m_hat,
+        a_balance_estimate=m_hat * gain,
+        a_balance_true=tr["payload_mass"] * gain,
+        v_command=v_cmd,
+        v_plant_command=plant_cmd,
+        v_applied=pair("voltage_applied"),
+        current=current,
+        current_limit=pair("current_limit"),
+        speed=pair("rate"),
+        torque=current * np.array([p.micro.torque_constant, p.macro.torque_constant]),
+        nut_speed=tr["nut_rate"],
+        period=float(np.median(np.diff(t))) if n > 1 else p.control_period,
+    )
