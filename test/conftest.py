@@ -25,3 +25,16 @@ def ros() -> Iterator[None]:
 def namespace(request: pytest.FixtureRequest) -> str:
     """A namespace per test, so one test's topics never reach another's nodes."""
     return "/t_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:60]
+
+
+@pytest.fixture
+def executor(ros: None) -> Iterator[object]:
+    """A SingleThreadedExecutor; the nodes added to it are destroyed afterwards."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor()
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()

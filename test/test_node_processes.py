@@ -13,6 +13,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 MODULES = [
+    "mm_sim.plant_node",
     "mm_control.planner_node",
     "mm_control.tracking_node",
     "mm_control.balancing_node",

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from ros_helpers import spin_until  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
@@ -31,16 +28,6 @@ pytestmark = pytest.mark.usefixtures("ros")
 def make_plant(namespace: str, **overrides: object) -> PlantNode:
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return PlantNode(namespace=namespace, parameter_overrides=params)
-
-
-@pytest.fixture
-def executor():
-    ex = SingleThreadedExecutor()
-    yield ex
-    for node in list(ex.get_nodes()):
-        ex.remove_node(node)
-        node.destroy_node()
-    ex.shutdown()
 
 
 def test_lockstep_node_streams_the_same_samples_as_the_offline_model(namespace, executor):
@@ -152,28 +139,6 @@ def test_realtime_mode_holds_commands_and_the_watchdog_zeroes_the_amplifiers(nam
     truth = plant.plant.ground_truth
     assert plant.watchdog_trips == 1
     assert truth.micro_voltage_applied == 0.0 and truth.macro_voltage_applied == 0.0
-
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_plant_process_exits_cleanly_on_signal_within_two_seconds(sig):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mm_sim.plant_node"],
-        env=dict(os.environ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
-    try:
-        time.sleep(2.0)
-        assert proc.poll() is None, proc.stdout.read().decode() if proc.stdout else ""
-        start = time.monotonic()
-        proc.send_signal(sig)
-        code = proc.wait(timeout=5.0)
-        assert time.monotonic() - start < 2.0
-        assert code == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def test_plant_process_with_a_bad_parameter_exits_2_naming_it():

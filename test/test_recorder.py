@@ -19,7 +19,6 @@ pytest.importorskip("mcap_ros2")
 
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from ros_helpers import spin_until  # noqa: E402
@@ -37,16 +36,6 @@ from mm_sim.scripted_demo import ScriptedCommander, demo_profile  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 MS = 1_000_000
-
-
-@pytest.fixture
-def executor():
-    ex = SingleThreadedExecutor()
-    yield ex
-    for node in list(ex.get_nodes()):
-        ex.remove_node(node)
-        node.destroy_node()
-    ex.shutdown()
 
 
 def count_publishes(node: Node, counts: Counter) -> None:
