@@ -8,14 +8,14 @@ header.stamp = the plan's start, knots with positions, velocities, accelerations
 
 A goal's plan starts at its header.stamp when that is set (non-zero, as ros2_control's
 trajectory controllers read it: "start at this time"; a time in the past means now) and
-otherwise at its receipt on the node clock (sim time under ``use_sim_time`` in lockstep, the
-wall clock in real time; never earlier than the first feedback sample). The first feedback
-sample makes a plan that holds the measured link angle (published, so the tracking node holds
-it too); after it the node needs no more feedback and drops that subscription, which saves
-one delivery per control period. A new goal starts from the reference of the present plan at the
+otherwise at its receipt: the stamp of the newest feedback sample, i.e. the plant's clock (sim
+time in lockstep, whatever the planner's own ``use_sim_time``; the wall clock in real time).
+The first feedback sample makes a plan that holds the measured link angle (published, so the
+tracking node holds it too). A new goal starts from the reference of the present plan at the
 start time, so it blends without a jump. A goal outside the link range, with a non-positive
 duration or non-increasing times, or before any feedback, is rejected with a logged reason,
-and the running plan continues.
+and the running plan continues. Feedback is taken raw: after the first sample only its stamp
+is read (8 bytes), so following the plant's clock costs next to nothing.
 """
 
 from __future__ import annotations
@@ -37,9 +37,10 @@ from mm_control.planner import (
 from mm_msgs_py import topics
 from mm_msgs_py.messages import (
     MessageFormatError,
-    MotorFeedback,
     TrajectoryKnots,
+    feedback_stamp_from_cdr,
     goal_points_from_msg,
+    motor_feedback_from_cdr,
     stamp_to_ns,
 )
 from mm_msgs_py.node_runtime import run_node
@@ -85,31 +86,39 @@ class PlannerNode(Node):
         self.plan: CubicPlan | None = None
         self.plans_published = 0
         self.rejected: list[str] = []
-        self._first_feedback_ns: int | None = None
+        self._latest_feedback_ns: int | None = None
         self._measured_phi: float | None = None
         self._pub = self.create_publisher(
             JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
         )
-        self._feedback_sub = self.create_subscription(
-            JointState, topics.MOTOR_FEEDBACK, self._on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+        self.create_subscription(
+            JointState,
+            topics.MOTOR_FEEDBACK,
+            self._on_feedback,
+            qos_for(topics.MOTOR_FEEDBACK),
+            raw=True,
         )
         self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
 
-    def _on_feedback(self, msg: JointState) -> None:
+    def _on_feedback(self, data: bytes) -> None:
+        if self._latest_feedback_ns is not None:
+            self._latest_feedback_ns = feedback_stamp_from_cdr(data)
+            return
         try:
-            fb = MotorFeedback.from_msg(msg)
+            fb = motor_feedback_from_cdr(data)
         except MessageFormatError as err:
             self.get_logger().error(f"bad feedback: {err}", throttle_duration_sec=5.0)
             return
-        self._first_feedback_ns = fb.stamp_ns
+        self._latest_feedback_ns = fb.stamp_ns
         self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)
         if self.plan is None:
             self._publish(CubicPlan.hold(fb.stamp_ns * 1e-9, self._measured_phi))
-        self.destroy_subscription(self._feedback_sub)
 
     def now_s(self) -> float:
-        now_ns = self.get_clock().now().nanoseconds
-        return max(now_ns, self._first_feedback_ns or 0) * 1e-9
+        """The plant's time: the newest feedback stamp (before any, the node clock)."""
+        if self._latest_feedback_ns is None:
+            return self.get_clock().now().nanoseconds * 1e-9
+        return self._latest_feedback_ns * 1e-9
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         start = max(self.now_s(), stamp_to_ns(msg.header.stamp) * 1e-9)

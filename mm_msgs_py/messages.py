@@ -335,6 +335,12 @@ def joint_state_from_cdr(
     return sec * 1_000_000_000 + nanosec, tuple(names), arrays[0], arrays[1], arrays[2]
 
 
+def feedback_stamp_from_cdr(data: bytes) -> int:
+    """The header stamp [ns] of a CDR-serialized stamped message (its first 8 payload bytes)."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def motor_feedback_from_cdr(data: bytes) -> MotorFeedback:
     """``MotorFeedback.from_msg`` for the raw CDR bytes of a ``motors/feedback`` sample."""
     try:

@@ -1,0 +1,106 @@
+"""The graph as separate processes in lockstep, started in an awkward order, driven over topics."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.messages import GoalPoint, GroundTruth, goal_msg  # noqa: E402
+from mm_msgs_py.qos import qos_for  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("ros")
+
+
+class User(Node):
+    def __init__(self, namespace: str) -> None:
+        super().__init__("user", namespace=namespace)
+        self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
+        self.truth: GroundTruth | None = None
+        self.create_subscription(
+            JointState, topics.GROUND_TRUTH, self._on_truth, qos_for(topics.GROUND_TRUTH)
+        )
+
+    def _on_truth(self, msg: JointState) -> None:
+        self.truth = GroundTruth.from_msg(msg)
+
+
+def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(namespace):
+    ns = ["--ros-args", "-r", f"__ns:={namespace}"]
+    env = dict(os.environ)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", module, *ns],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for module in ("mm_control.tracking_node", "mm_control.balancing_node")
+    ]
+    user = User(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(user)
+    try:
+        time.sleep(1.0)  # the plant comes after the controllers, the planner last
+        procs.append(
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "mm_sim.plant_node",
+                    *ns,
+                    "-p",
+                    "payload_mass:=1.0",
+                    "-p",
+                    f"initial_link_angle:={math.radians(70.0)}",
+                    "-p",
+                    f"initial_nut_position:={1.0 * 9.8 * 0.4 / (568 * 0.075)}",
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        time.sleep(1.0)
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "mm_control.planner_node", *ns],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        assert spin_until(ex, lambda: user.truth is not None and user.truth.stamp_ns > 0, 30.0)
+        assert spin_until(ex, lambda: user.goals.get_subscription_count() > 0, 30.0)
+        spin_until(ex, lambda: False, 1.0)
+        start = user.truth.stamp_ns * 1e-9
+        user.goals.publish(goal_msg([GoalPoint(math.radians(110.0), 1.0)]))
+        assert spin_until(ex, lambda: user.truth.stamp_ns * 1e-9 > start + 2.0, 60.0)
+        assert math.degrees(user.truth.link_angle) == pytest.approx(110.0, abs=0.5)
+        assert abs(user.truth.nut_position - 1.0 * 9.8 * 0.4 / (568 * 0.075)) < 0.01
+    finally:
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        for proc in procs:
+            try:
+                assert proc.wait(timeout=10.0) == 0
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+        ex.remove_node(user)
+        user.destroy_node()
+        ex.shutdown()
