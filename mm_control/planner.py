@@ -42,11 +42,14 @@ class PlanningError(ValueError):
 
 @dataclass(frozen=True)
 class PlannerLimits(Validated):
-    """The link range a plan must stay in (report: 30..150 deg)."""
+    """What a plan must respect: the link range (report: 30..150 deg) and the link speed the
+    micro motor can give (its rated 1026 rad/s through the 410:1 gear = 2.50 rad/s; faster
+    plans saturate the amplifier and cannot be tracked)."""
 
     min_angle: float = quantity(math.radians(30.0), "rad", 0.0, math.pi, "lowest link angle")
     max_angle: float = quantity(math.radians(150.0), "rad", 0.0, math.pi, "highest link angle")
     max_duration: float = quantity(600.0, "s", 1e-3, 1e6, "longest accepted time_from_start")
+    max_speed: float = quantity(1026.0 / 410.0, "rad/s", 1e-3, 100.0, "fastest link speed")
 
     def check_consistency(self) -> None:
         if not self.min_angle < self.max_angle:
@@ -165,6 +168,24 @@ class CubicPlan:
             2.0 * a2 + 6.0 * a3 * tau,
         )
 
+    def peak_speed(self) -> tuple[float, float]:
+        """(t, |phi_d'|) of the fastest point of the plan (segment ends and interior peaks)."""
+        best = (self.knots[0].t, abs(self.knots[0].vel))
+        for (_a0, a1, a2, a3), (k0, k1) in zip(
+            self._coeffs, itertools.pairwise(self.knots), strict=True
+        ):
+            h = k1.t - k0.t
+            candidates = [0.0, h]
+            if a3:  # p''(tau) = 2 a2 + 6 a3 tau = 0: the extremum of the velocity
+                tau = -a2 / (3.0 * a3)
+                if 0.0 < tau < h:
+                    candidates.append(tau)
+            for tau in candidates:
+                v = abs(a1 + tau * (2.0 * a2 + 3.0 * a3 * tau))
+                if v > best[1]:
+                    best = (k0.t + tau, v)
+        return best
+
     def segment_extrema(self) -> list[tuple[float, float]]:
         """(t, pos) of every interior stationary point of every segment."""
         out = []
@@ -258,6 +279,13 @@ def plan_cubic(
                 f"t = {t - start_time:.3f} s, outside {math.degrees(lo):.1f}.."
                 f"{math.degrees(hi):.1f} deg (lower the via velocities or lengthen the segment)"
             )
+    t_peak, v_peak = plan.peak_speed()
+    if v_peak > limits.max_speed * (1.0 + 1e-9):
+        raise PlanningError(
+            f"the plan reaches {v_peak:.3f} rad/s at t = {t_peak - start_time:.3f} s, faster than "
+            f"the {limits.max_speed:.3f} rad/s the micro motor can give (its rated speed through "
+            "the gear); lengthen the move"
+        )
     return plan
 
 

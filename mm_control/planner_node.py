@@ -75,10 +75,16 @@ class PlannerNode(Node):
         limits = PlannerLimits()
         self.declare_parameter("min_angle", limits.min_angle, deg)
         self.declare_parameter("max_angle", limits.max_angle, deg)
+        self.declare_parameter(
+            "max_speed",
+            limits.max_speed,
+            ParameterDescriptor(description="fastest link speed a plan may ask for [rad/s]"),
+        )
         self.declare_parameter("counts_per_turn", 512)
         self.limits = PlannerLimits(
             min_angle=float(self.get_parameter("min_angle").value),
             max_angle=float(self.get_parameter("max_angle").value),
+            max_speed=float(self.get_parameter("max_speed").value),
         )
         self._transmission = Transmission(
             counts_per_turn=self.get_parameter("counts_per_turn").value

@@ -33,7 +33,7 @@ from typing import Any
 
 import yaml
 
-from mm_control.planner import PlannerLimits, ViaPoint
+from mm_control.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
 from mm_control.scenarios import Scenario
 from mm_sim.params import InitialConditions, LinkParams
 from mm_sim.plant_node import PARAMETERS as PLANT_PARAMETERS
@@ -220,6 +220,7 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         topics=tuple(record_raw.get("topics") or ()),
         topic_regex=str(record_raw.get("topic_regex") or ""),
     )
+    _check_plans(initial.link_angle, goals, limits)
     start_goal: tuple[ViaPoint, ...] = ()
     if goals and goals[0][0] == 0.0:
         start_goal = goals.pop(0)[1]
@@ -266,6 +267,19 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
         if not isinstance(value, (bool, int, float, str)):
             raise ScenarioError(f"{where}.{name} must be a scalar, got {value!r}")
     return values
+
+
+def _check_plans(
+    start_angle: float, goals: list[tuple[float, tuple[ViaPoint, ...]]], limits: PlannerLimits
+) -> None:
+    """Plan every goal as the planner will (from the plan in force at its time), so a goal it
+    would reject (range, speed) is an error now, not a log line mid-run."""
+    plan = CubicPlan.hold(0.0, start_angle)
+    for t, points in goals:
+        try:
+            plan = replan(plan, t, points, limits)
+        except PlanningError as err:
+            raise ScenarioError(f"the goal at t = {t} s: {err}") from None
 
 
 def _resolve(config: Any, scenario_path: Path) -> Path:

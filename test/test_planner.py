@@ -133,3 +133,22 @@ def test_limits_are_configurable() -> None:
     plan_cubic(0.0, 90 * DEG, 0.0, [ViaPoint(40 * DEG, 1.0)])  # fine with the default range
     with pytest.raises(PlanningError):
         PlannerLimits(min_angle=100 * DEG, max_angle=90 * DEG)
+
+
+def test_peak_speed_of_a_rest_to_rest_cubic_is_one_and_a_half_times_the_mean():
+    import math
+
+    from mm_control.planner import PlannerLimits, PlanningError, ViaPoint, plan_cubic
+
+    plan = plan_cubic(0.0, math.radians(40.0), 0.0, [ViaPoint(math.radians(140.0), 1.5)])
+    t, v = plan.peak_speed()
+    assert t == pytest.approx(0.75, abs=1e-12)
+    assert v == pytest.approx(1.5 * math.radians(100.0) / 1.5, rel=1e-12)
+    with pytest.raises(PlanningError, match="faster than"):
+        plan_cubic(
+            0.0,
+            math.radians(40.0),
+            0.0,
+            [ViaPoint(math.radians(140.0), 1.0)],
+            PlannerLimits(max_speed=2.0),
+        )

@@ -152,6 +152,7 @@ def test_goal_mid_motion_blends_without_a_jump(graph):
         (GoalPoint(math.radians(20.0), 2.0), "outside the link range"),
         (GoalPoint(math.radians(90.0), 0.0), "not positive"),
         (GoalPoint(math.radians(90.0), -1.0), "not positive"),
+        (GoalPoint(math.radians(140.0), 0.5), "faster than"),
     ],
 )
 def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, reason):

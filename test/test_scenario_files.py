@@ -57,6 +57,11 @@ BASE = "duration: 5.0\nplant: {payload_mass: 2.0}\n"
         ("duration: 5.0\nplant: {electrical_model: 3}\n", "must be a string"),
         ("duration: 5.0\ncontroller_config: nope.yaml\n", "not found"),
         ("duration: 5.0\nrecord: {enable: true}\n", "unknown key(s) ['enable']"),
+        (
+            "duration: 5.0\nplant: {initial_link_angle_deg: 150}\n"
+            "events:\n  - {t: 1.0, goal_deg: 30, duration: 0.5}\n",
+            "faster than",
+        ),
     ],
 )
 def test_bad_scenarios_are_rejected_naming_the_problem(tmp_path, text, fragment):
