@@ -41,6 +41,8 @@
       velocity_source: back_emf
       back_emf_filter_time_constant: 0.0
       encoder_filter_time_constant: 0.003
+      max_motor_speed: 4000.0
+      resync_after: 10
     initial_mass_estimate: 0.35
     control_period: 0.001
     counts_per_turn: 512

@@ -4,9 +4,14 @@
 
 Each feedback stamp is answered exactly once: a repeated stamp (the lockstep plant re-sending a
 pending sample) or an older one (out of order) is ignored, which is what lockstep relies on.
-dt is the difference of consecutive stamps (the control period for the first sample). The
-command is clamped to the amplifier's +-27.5 V before publishing. After each answer the node
-publishes its internal state on ``~/state`` (sensor_msgs/JointState: ``name`` = signal names,
+dt is the difference of consecutive stamps (the control period for the first sample).
+An implausible sample (a non-finite value, or an encoder that moved faster than
+``measurement.max_motor_speed``: a glitch; see ``measurement.encoder_jump``) is answered
+with the last command and not shown to the law; after ``measurement.resync_after`` encoder
+jumps in a row the encoders are believed again (a re-homing, say) and the measurement
+filters restart; a non-finite sample is never shown to the law. The command is clamped to
+the amplifier's +-27.5 V before publishing. After each answer the node publishes its
+internal state on ``~/state`` (sensor_msgs/JointState: ``name`` = signal names,
 ``position`` = values, stamp = the sample's) for recording and analysis.
 """
 
@@ -25,12 +30,18 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from mm_control.controller_config import ControllerPair, build_controllers, default_config
-from mm_control.measurement import Measurement, MeasurementProcessor
+from mm_control.measurement import (
+    Measurement,
+    MeasurementProcessor,
+    encoder_jump,
+    non_finite,
+)
 from mm_control.planner import CubicPlan, PlanningError
 from mm_control.planner_node import knots_to_plan
 from mm_msgs_py import topics
 from mm_msgs_py.messages import (
     MessageFormatError,
+    MotorFeedback,
     TrajectoryKnots,
     motor_feedback_from_cdr,
     ns_to_stamp,
@@ -62,6 +73,11 @@ class ControllerNode(Node):
         self.pair: ControllerPair = build_controllers(self.config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._processor = MeasurementProcessor(self.config.measurement, transmission)
+        self._transmission = transmission
+        self._cpt = transmission.counts_per_turn
+        self._last_good: MotorFeedback | None = None  # the last plausible sample
+        self._glitches = 0  # implausible samples in a row
+        self.rejected_samples = 0
         self._period = float(period)
         self._pending_plan: CubicPlan | None = None
         self._apply_plan: Callable[[CubicPlan], None] | None = None
@@ -140,6 +156,38 @@ class ControllerNode(Node):
             return
         dt = self._period if self._last_stamp is None else (fb.stamp_ns - self._last_stamp) * 1e-9
         self._last_stamp = fb.stamp_ns
+        last = self._last_good
+        dt_accepted = dt if last is None else (fb.stamp_ns - last.stamp_ns) * 1e-9
+        if non_finite(fb):
+            reason: str | None = "non-finite velocity or current"
+            resync = False  # never show the law a NaN
+        else:
+            reason = (
+                None
+                if last is None
+                else encoder_jump(last, fb, dt_accepted, self.config.measurement, self._cpt)
+            )
+            resync = self._glitches + 1 >= self.config.measurement.resync_after
+        if reason is not None:
+            self._glitches += 1
+            if not resync:
+                self.rejected_samples += 1
+                self.get_logger().warning(
+                    f"implausible feedback at t={fb.stamp_ns * 1e-9:.3f} s ({reason}): "
+                    "holding the last command",
+                    throttle_duration_sec=1.0,
+                )
+                self._command_pub.publish(self._command)  # the answer: the last command
+                self.answered += 1
+                return
+            self.get_logger().error(
+                f"{self._glitches} implausible samples in a row: "
+                "accepting the encoders as they read now"
+            )
+            self._processor = MeasurementProcessor(self.config.measurement, self._transmission)
+        self._glitches = 0
+        self._last_good = fb
+        dt = dt_accepted  # since the sample the law last saw
         t = fb.stamp_ns * 1e-9
         pending = self._pending_plan
         if pending is not None and self._apply_plan is not None and t >= pending.start_time:

@@ -38,6 +38,12 @@ class MeasurementConfig(Validated):
     encoder_filter_time_constant: float = quantity(
         0.003, "s", 0.0, 1.0, "first-order filter on the encoder difference quotient"
     )
+    max_motor_speed: float = quantity(
+        4000.0, "rad/s", 1.0, 1e6, "a count change faster than this is an encoder glitch"
+    )
+    resync_after: int = quantity(
+        10, "samples", 1, 100000, "accept the encoders again after this many glitches", True
+    )
 
     def check_consistency(self) -> None:
         if self.velocity_source not in VELOCITY_SOURCES:
@@ -94,6 +100,44 @@ class _RateChannel:
         else:
             self._rate += _alpha(dt, self._tau) * (raw - self._rate)
         return self._rate
+
+
+def non_finite(feedback: MotorFeedback) -> bool:
+    """True when a velocity or current of the sample is NaN or infinite."""
+    return not all(
+        math.isfinite(v)
+        for v in (
+            feedback.micro_velocity,
+            feedback.macro_velocity,
+            feedback.micro_current,
+            feedback.macro_current,
+        )
+    )
+
+
+def encoder_jump(
+    previous: MotorFeedback,
+    feedback: MotorFeedback,
+    dt: float,
+    config: MeasurementConfig,
+    counts_per_turn: int,
+) -> str | None:
+    """Why the encoders of ``feedback`` cannot be real, given the previous accepted sample
+    (None if they can).
+
+    The rule: neither encoder may move more counts in dt than ``max_motor_speed`` allows
+    (default 4000 rad/s: three times the faster motor's rated 1256 rad/s and the micro motor's
+    1297 rad/s no-load speed at 27.5 V; at 1 kHz and 512 cpt, 326 counts), plus one count of
+    quantization. A glitch of a few hundred counts is far beyond that.
+    """
+    limit = config.max_motor_speed * max(dt, 0.0) * counts_per_turn / (2.0 * math.pi) + 1.0
+    for name, before, now in (
+        ("micro", previous.micro_counts, feedback.micro_counts),
+        ("macro", previous.macro_counts, feedback.macro_counts),
+    ):
+        if abs(now - before) > limit:
+            return f"{name} encoder jumped {now - before} counts in {dt * 1e3:.3g} ms"
+    return None
 
 
 class MeasurementProcessor:

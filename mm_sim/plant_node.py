@@ -216,6 +216,14 @@ class PlantNode(Node):
 
     def _on_command(self, motor: int, volts: float) -> None:
         self._last_command_wall[motor] = time.monotonic()
+        if not abs(volts) <= self.params.amplifier.max_voltage:  # also NaN
+            # the amplifier applies 0 V (NaN/inf) or clamps, and counts it in diagnostics;
+            # the log says so once per burst
+            self.get_logger().warning(
+                f"{('micro', 'macro')[motor]} command {volts!r} V: "
+                + ("0 V applied" if not math.isfinite(volts) else "clamped to the supply"),
+                throttle_duration_sec=1.0,
+            )
         if self.mode == "realtime":
             self._held[motor] = volts
             return

@@ -162,3 +162,74 @@ def test_parameters_are_read_only_at_run_time(namespace):
         assert node.config.balancing.gains.kp == 400.0
     finally:
         node.destroy_node()
+
+
+def test_an_encoder_glitch_is_answered_with_the_last_command_then_resynced(namespace):
+    tracking = TrackingNode(
+        namespace=namespace, parameter_overrides=[Parameter("measurement.resync_after", value=3)]
+    )
+    plant = FakePlant(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(tracking)
+    ex.add_node(plant)
+    phi = math.radians(90.0)
+    try:
+        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+        spin_until(ex, lambda: False, 0.3)
+
+        def send(k: int, counts_offset: int) -> None:
+            counts = Transmission().micro_counts(phi) + counts_offset
+            plant.pub.publish(
+                MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg()
+            )
+            assert spin_until(ex, lambda: len(plant.micro) == k + 1, 5.0)
+
+        send(0, 0)
+        send(1, 0)
+        before = plant.micro[-1]
+        send(2, 5000)  # a glitch: 5000 counts in 1 ms is 61,000 rad/s
+        assert plant.micro[-1] == before, "the glitch gets the last command, not a new one"
+        assert tracking.rejected_samples == 1
+        send(3, 0)  # the encoder is back: accepted
+        assert tracking.rejected_samples == 1 and tracking.law.state.t == pytest.approx(0.003)
+        for k in (4, 5, 6):  # the offset persists (re-homed): believed after 3 in a row
+            send(k, 5000)
+        assert tracking.rejected_samples == 3, "two more held, the third accepted"
+        assert tracking.law.state.t == pytest.approx(0.006)
+        assert all(abs(v) <= 27.5 for v in plant.micro)
+    finally:
+        for node in (tracking, plant):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()
+
+
+def test_non_finite_feedback_is_not_shown_to_the_law(namespace):
+    balancing = BalancingNode(namespace=namespace)
+    plant = FakePlant(namespace)
+    macro: list[float] = []
+    plant.create_subscription(
+        Float64,
+        topics.MACRO_VOLTAGE_COMMAND,
+        lambda m: macro.append(m.data),
+        qos_for(topics.MACRO_VOLTAGE_COMMAND),
+    )
+    ex = SingleThreadedExecutor()
+    ex.add_node(balancing)
+    ex.add_node(plant)
+    try:
+        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+        spin_until(ex, lambda: False, 0.3)
+        counts = Transmission().micro_counts(math.radians(90.0))
+        for k, vel in enumerate((0.0, float("nan"), 0.0)):
+            plant.pub.publish(
+                MotorFeedback(k * 1_000_000, counts, 37000, 0.0, vel, 0.0, 0.0).to_msg()
+            )
+            assert spin_until(ex, lambda k=k: len(macro) == k + 1, 5.0)
+        assert balancing.rejected_samples == 1
+        assert macro[1] == macro[0] and all(math.isfinite(v) for v in macro)
+    finally:
+        for node in (balancing, plant):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()

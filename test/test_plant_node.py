@@ -151,3 +151,25 @@ def test_plant_process_with_a_bad_parameter_exits_2_naming_it():
     )
     assert proc.returncode == 2
     assert "payload_mass = 9.0 kg is outside the valid range [0.0, 5.0]" in proc.stderr
+
+
+def test_a_nan_command_applies_zero_volts_is_counted_and_the_run_goes_on(namespace, executor):
+    plant = make_plant(namespace, duration=0.05)
+    nan_at = 0.02
+
+    def profile(t: float) -> tuple[float, float]:
+        bad = abs(t - nan_at) < 1e-9
+        return (float("nan") if bad else 40.0), (float("inf") if bad else 2.0)
+
+    commander = ScriptedCommander(profile, namespace=namespace)
+    executor.add_node(plant)
+    executor.add_node(commander)
+    assert spin_until(executor, lambda: plant.finished, 30.0)
+    spin_until(executor, lambda: len(commander.truth) >= 51, 5.0)
+    after_nan = next(g for g in commander.truth if g.stamp_ns == round((nan_at + 0.001) * 1e9))
+    assert after_nan.micro_voltage_applied == 0.0 and after_nan.macro_voltage_applied == 0.0
+    assert commander.truth[-1].micro_voltage_applied == pytest.approx(27.5, abs=1e-12)
+    assert commander.truth[-1].macro_voltage_applied == pytest.approx(2.0, abs=1e-12)
+    assert plant.plant.micro_amplifier.status.invalid_commands == 1
+    assert plant.plant.macro_amplifier.status.invalid_commands == 1
+    assert plant.plant.micro_amplifier.status.clamped_commands == 49
