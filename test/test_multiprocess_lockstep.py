@@ -31,9 +31,16 @@ class User(Node):
         super().__init__("user", namespace=namespace)
         self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
         self.truth: GroundTruth | None = None
+        self.plans = 0
+        self.create_subscription(
+            JointTrajectory, topics.TRAJECTORY, self._on_plan, qos_for(topics.TRAJECTORY)
+        )
         self.create_subscription(
             JointState, topics.GROUND_TRUTH, self._on_truth, qos_for(topics.GROUND_TRUTH)
         )
+
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        self.plans += 1
 
     def _on_truth(self, msg: JointState) -> None:
         self.truth = GroundTruth.from_msg(msg)
@@ -86,9 +93,12 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         )
         assert spin_until(ex, lambda: user.truth is not None and user.truth.stamp_ns > 0, 30.0)
         assert spin_until(ex, lambda: user.goals.get_subscription_count() > 0, 30.0)
-        spin_until(ex, lambda: False, 1.0)
+        # the planner is ready once it has made its first (hold) plan from the feedback
+        assert spin_until(ex, lambda: user.plans >= 1, 30.0)
+        spin_until(ex, lambda: False, 0.5)
         start = user.truth.stamp_ns * 1e-9
         user.goals.publish(goal_msg([GoalPoint(math.radians(110.0), 1.0)]))
+        assert spin_until(ex, lambda: user.plans >= 2, 30.0), "the goal was planned"
         assert spin_until(ex, lambda: user.truth.stamp_ns * 1e-9 > start + 2.0, 60.0)
         assert math.degrees(user.truth.link_angle) == pytest.approx(110.0, abs=0.5)
         assert abs(user.truth.nut_position - 1.0 * 9.8 * 0.4 / (568 * 0.075)) < 0.01
