@@ -32,10 +32,10 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from mm_control.closed_loop import ClosedLoopResult, LoopStep, run_closed_loop
-from mm_control.controller_config import ControllerConfig, build_controllers, default_config
+from mm_control.closed_loop import ClosedLoopResult, LoopStep
+from mm_control.controller_config import ControllerConfig, default_config
 from mm_control.planner import CubicPlan, ViaPoint
-from mm_control.scenarios import DEG, Scenario, balance_point, pick_and_place
+from mm_control.scenarios import DEG, Scenario, balance_point, pick_and_place, run_scenario
 from mm_msgs_py import topics
 from mm_msgs_py.messages import FEEDBACK_NAMES, GROUND_TRUTH_NAMES
 from mm_sim.diagnostics import plant_statuses
@@ -261,26 +261,17 @@ def write_run_bag(
 ) -> ClosedLoopResult:
     """Run ``scenario`` (as ``scenarios.run_scenario``) and write its messages to a bag at
     ``path`` (must not exist). Returns the in-memory result of the same run."""
-    config = config or default_config()
-    params = plant_params or PlantParams(electrical_model="inductive")
-    plant = JointPlant(params, scenario.initial, seed=seed)
-    pair = build_controllers(config, params)
     writer = RunBagWriter(path, namespace)
     try:
-        result = run_closed_loop(
-            plant,
-            scenario.initial_plan(),
-            pair.micro,
-            pair.macro,
-            scenario.duration,
-            measurement=config.measurement,
-            payload_changes=scenario.payload_changes,
-            goals=scenario.goals,
+        return run_scenario(
+            scenario,
+            config or default_config(),
+            seed=seed,
+            plant_params=plant_params,
             observer=writer,
         )
     finally:
         writer.close()
-    return result
 
 
 def repeated_pick_and_place(cycles: int) -> Scenario:

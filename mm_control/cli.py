@@ -138,16 +138,12 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
     print(analysis.format_report(report))
     (out_dir / "report.json").write_text(analysis.report_to_json(report))
     if not args.no_plots:
-        plots = analysis_plots(run, out_dir / "plots")
+        from mm_control.plots import make_plots
+
+        plots = make_plots(run, out_dir / "plots")
         print(f"plots: {len(plots)} PNG files in {out_dir / 'plots'}")
     print(f"bag: {bag}")
     return 0
-
-
-def analysis_plots(run, out_dir: Path) -> list[Path]:
-    from mm_control.plots import make_plots
-
-    return make_plots(run, out_dir)
 
 
 def cmd_analyze(argv: list[str]) -> int:

@@ -4,7 +4,7 @@
 
 Each feedback stamp is answered exactly once: a repeated stamp (the lockstep plant re-sending a
 pending sample) or an older one (out of order) is ignored, which is what lockstep relies on.
-dt is the difference of consecutive stamps (the control period for the first sample).
+dt is the time since the last sample the law saw (the control period for the first one).
 An implausible sample (a non-finite value, or an encoder that moved faster than
 ``measurement.max_motor_speed``: a glitch; see ``measurement.encoder_jump``) is answered
 with the last command and not shown to the law; after ``measurement.resync_after`` encoder
@@ -154,10 +154,10 @@ class ControllerNode(Node):
         if self._last_stamp is not None and fb.stamp_ns <= self._last_stamp:
             self.ignored_repeats += 1  # answered already (a re-send) or out of order
             return
-        dt = self._period if self._last_stamp is None else (fb.stamp_ns - self._last_stamp) * 1e-9
         self._last_stamp = fb.stamp_ns
         last = self._last_good
-        dt_accepted = dt if last is None else (fb.stamp_ns - last.stamp_ns) * 1e-9
+        # dt: since the sample the law last saw (the control period for the first one)
+        dt = self._period if last is None else (fb.stamp_ns - last.stamp_ns) * 1e-9
         if non_finite(fb):
             reason: str | None = "non-finite velocity or current"
             resync = False  # never show the law a NaN
@@ -165,7 +165,7 @@ class ControllerNode(Node):
             reason = (
                 None
                 if last is None
-                else encoder_jump(last, fb, dt_accepted, self.config.measurement, self._cpt)
+                else encoder_jump(last, fb, dt, self.config.measurement, self._cpt)
             )
             resync = self._glitches + 1 >= self.config.measurement.resync_after
         if reason is not None:
@@ -187,7 +187,6 @@ class ControllerNode(Node):
             self._processor = MeasurementProcessor(self.config.measurement, self._transmission)
         self._glitches = 0
         self._last_good = fb
-        dt = dt_accepted  # since the sample the law last saw
         t = fb.stamp_ns * 1e-9
         pending = self._pending_plan
         if pending is not None and self._apply_plan is not None and t >= pending.start_time:

@@ -29,7 +29,7 @@ def _ros_args(params: dict[str, Any], params_file: Path | None = None) -> list[s
         args += ["--params-file", str(params_file)]
     for name, value in params.items():
         text = str(value).lower() if isinstance(value, bool) else repr(value)
-        args += ["-p", f"{name}:={text if not isinstance(value, str) else value}"]
+        args += ["-p", f"{name}:={value if isinstance(value, str) else text}"]
     return args
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from mm_control.closed_loop import ClosedLoopResult, run_closed_loop
 from mm_control.controller_config import ControllerConfig, build_controllers
@@ -102,9 +103,10 @@ def run_scenario(
     seed: int = 0,
     plant_params: PlantParams | None = None,
     model_params: PlantParams | None = None,
+    observer: Any = None,
 ) -> ClosedLoopResult:
     """Run ``scenario`` with the controllers of ``config``; the controllers' nominal model is
-    ``model_params`` (default: the plant's parameters)."""
+    ``model_params`` (default: the plant's parameters); ``observer`` as in run_closed_loop."""
     params = plant_params or PlantParams(electrical_model="inductive")
     plant = JointPlant(params, scenario.initial, seed=seed)
     pair = build_controllers(config, model_params or params)
@@ -117,4 +119,5 @@ def run_scenario(
         measurement=config.measurement,
         payload_changes=scenario.payload_changes,
         goals=scenario.goals,
+        observer=observer,
     )

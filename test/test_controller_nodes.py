@@ -9,7 +9,6 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from ros_helpers import spin_until  # noqa: E402
@@ -107,51 +106,39 @@ class FakePlant(Node):
         self.pub.publish(MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
 
 
-def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace):
+def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor):
     tracking = TrackingNode(namespace=namespace)
     plant = FakePlant(namespace)
-    ex = SingleThreadedExecutor()
+    ex = executor
     ex.add_node(tracking)
     ex.add_node(plant)
-    try:
-        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-        spin_until(ex, lambda: False, 0.3)
-        for k in (0, 1, 1, 2, 1, 3):  # a re-send of 1 and an out-of-order 1
-            plant.sample(k, math.radians(90.0))
-            spin_until(ex, lambda: False, 0.05)
-        assert spin_until(ex, lambda: len(plant.micro) == 4, 5.0)
-        spin_until(ex, lambda: False, 0.2)
-        assert len(plant.micro) == 4 and tracking.answered == 4
-        assert tracking.ignored_repeats == 2
-        assert len(plant.mass) == 4 and all(0.35 <= m <= 2.0 for m in plant.mass)
-        assert all(abs(v) <= 27.5 for v in plant.micro)
-    finally:
-        for node in (tracking, plant):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
+    for k in (0, 1, 1, 2, 1, 3):  # a re-send of 1 and an out-of-order 1
+        plant.sample(k, math.radians(90.0))
+        spin_until(ex, lambda: False, 0.05)
+    assert spin_until(ex, lambda: len(plant.micro) == 4, 5.0)
+    spin_until(ex, lambda: False, 0.2)
+    assert len(plant.micro) == 4 and tracking.answered == 4
+    assert tracking.ignored_repeats == 2
+    assert len(plant.mass) == 4 and all(0.35 <= m <= 2.0 for m in plant.mass)
+    assert all(abs(v) <= 27.5 for v in plant.micro)
 
 
-def test_a_tracking_node_started_late_gets_the_latched_plan(namespace):
+def test_a_tracking_node_started_late_gets_the_latched_plan(namespace, executor):
     plant = FakePlant(namespace)
     plan = plan_cubic(0.0, math.radians(60.0), 0.0, [ViaPoint(math.radians(90.0), 3.0)])
     plant.traj.publish(plan_to_knots(plan).to_msg())
     tracking = TrackingNode(namespace=namespace)
-    ex = SingleThreadedExecutor()
+    ex = executor
     ex.add_node(plant)
     ex.add_node(tracking)
-    try:
-        assert spin_until(ex, lambda: tracking.plans_received == 1, 10.0)
-        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-        spin_until(ex, lambda: False, 0.3)
-        plant.sample(1500, math.radians(75.0))  # t = 1.5 s: the plan's middle
-        assert spin_until(ex, lambda: tracking.answered == 1, 5.0)
-        assert tracking.law.state.reference == pytest.approx(math.radians(75.0), abs=1e-12)
-    finally:
-        for node in (tracking, plant):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()
+    assert spin_until(ex, lambda: tracking.plans_received == 1, 10.0)
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
+    plant.sample(1500, math.radians(75.0))  # t = 1.5 s: the plan's middle
+    assert spin_until(ex, lambda: tracking.answered == 1, 5.0)
+    assert tracking.law.state.reference == pytest.approx(math.radians(75.0), abs=1e-12)
 
 
 def test_parameters_are_read_only_at_run_time(namespace):
@@ -164,47 +151,39 @@ def test_parameters_are_read_only_at_run_time(namespace):
         node.destroy_node()
 
 
-def test_an_encoder_glitch_is_answered_with_the_last_command_then_resynced(namespace):
+def test_an_encoder_glitch_is_answered_with_the_last_command_then_resynced(namespace, executor):
     tracking = TrackingNode(
         namespace=namespace, parameter_overrides=[Parameter("measurement.resync_after", value=3)]
     )
     plant = FakePlant(namespace)
-    ex = SingleThreadedExecutor()
+    ex = executor
     ex.add_node(tracking)
     ex.add_node(plant)
     phi = math.radians(90.0)
-    try:
-        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-        spin_until(ex, lambda: False, 0.3)
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
 
-        def send(k: int, counts_offset: int) -> None:
-            counts = Transmission().micro_counts(phi) + counts_offset
-            plant.pub.publish(
-                MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg()
-            )
-            assert spin_until(ex, lambda: len(plant.micro) == k + 1, 5.0)
+    def send(k: int, counts_offset: int) -> None:
+        counts = Transmission().micro_counts(phi) + counts_offset
+        plant.pub.publish(MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
+        assert spin_until(ex, lambda: len(plant.micro) == k + 1, 5.0)
 
-        send(0, 0)
-        send(1, 0)
-        before = plant.micro[-1]
-        send(2, 5000)  # a glitch: 5000 counts in 1 ms is 61,000 rad/s
-        assert plant.micro[-1] == before, "the glitch gets the last command, not a new one"
-        assert tracking.rejected_samples == 1
-        send(3, 0)  # the encoder is back: accepted
-        assert tracking.rejected_samples == 1 and tracking.law.state.t == pytest.approx(0.003)
-        for k in (4, 5, 6):  # the offset persists (re-homed): believed after 3 in a row
-            send(k, 5000)
-        assert tracking.rejected_samples == 3, "two more held, the third accepted"
-        assert tracking.law.state.t == pytest.approx(0.006)
-        assert all(abs(v) <= 27.5 for v in plant.micro)
-    finally:
-        for node in (tracking, plant):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()
+    send(0, 0)
+    send(1, 0)
+    before = plant.micro[-1]
+    send(2, 5000)  # a glitch: 5000 counts in 1 ms is 61,000 rad/s
+    assert plant.micro[-1] == before, "the glitch gets the last command, not a new one"
+    assert tracking.rejected_samples == 1
+    send(3, 0)  # the encoder is back: accepted
+    assert tracking.rejected_samples == 1 and tracking.law.state.t == pytest.approx(0.003)
+    for k in (4, 5, 6):  # the offset persists (re-homed): believed after 3 in a row
+        send(k, 5000)
+    assert tracking.rejected_samples == 3, "two more held, the third accepted"
+    assert tracking.law.state.t == pytest.approx(0.006)
+    assert all(abs(v) <= 27.5 for v in plant.micro)
 
 
-def test_non_finite_feedback_is_not_shown_to_the_law(namespace):
+def test_non_finite_feedback_is_not_shown_to_the_law(namespace, executor):
     balancing = BalancingNode(namespace=namespace)
     plant = FakePlant(namespace)
     macro: list[float] = []
@@ -214,22 +193,14 @@ def test_non_finite_feedback_is_not_shown_to_the_law(namespace):
         lambda m: macro.append(m.data),
         qos_for(topics.MACRO_VOLTAGE_COMMAND),
     )
-    ex = SingleThreadedExecutor()
+    ex = executor
     ex.add_node(balancing)
     ex.add_node(plant)
-    try:
-        assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-        spin_until(ex, lambda: False, 0.3)
-        counts = Transmission().micro_counts(math.radians(90.0))
-        for k, vel in enumerate((0.0, float("nan"), 0.0)):
-            plant.pub.publish(
-                MotorFeedback(k * 1_000_000, counts, 37000, 0.0, vel, 0.0, 0.0).to_msg()
-            )
-            assert spin_until(ex, lambda k=k: len(macro) == k + 1, 5.0)
-        assert balancing.rejected_samples == 1
-        assert macro[1] == macro[0] and all(math.isfinite(v) for v in macro)
-    finally:
-        for node in (balancing, plant):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
+    counts = Transmission().micro_counts(math.radians(90.0))
+    for k, vel in enumerate((0.0, float("nan"), 0.0)):
+        plant.pub.publish(MotorFeedback(k * 1_000_000, counts, 37000, 0.0, vel, 0.0, 0.0).to_msg())
+        assert spin_until(ex, lambda k=k: len(macro) == k + 1, 5.0)
+    assert balancing.rejected_samples == 1
+    assert macro[1] == macro[0] and all(math.isfinite(v) for v in macro)

@@ -168,22 +168,16 @@ def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, rea
     assert planner.plan is running and planner.plans_published == 2
 
 
-def test_receipt_time_follows_the_plant_clock_without_sim_time(namespace):
+def test_receipt_time_follows_the_plant_clock_without_sim_time(namespace, executor):
     planner = PlannerNode(namespace=namespace)  # use_sim_time false: wall-clock node clock
     arm = FakeArm(namespace)
-    ex = SingleThreadedExecutor()
+    ex = executor
     ex.add_node(planner)
     ex.add_node(arm)
-    try:
-        assert spin_until(ex, lambda: arm.feedback.get_subscription_count() > 0, 10.0)
-        assert spin_until(ex, lambda: arm.goals.get_subscription_count() > 0, 10.0)
-        arm.send_feedback(2.0, math.radians(60.0))
-        assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
-        arm.goals.publish(goal_msg([GoalPoint(math.radians(90.0), 1.0)]))
-        assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
-        assert planner.plan.start_time == pytest.approx(2.0, abs=1e-12)
-    finally:
-        for node in (planner, arm):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()
+    assert spin_until(ex, lambda: arm.feedback.get_subscription_count() > 0, 10.0)
+    assert spin_until(ex, lambda: arm.goals.get_subscription_count() > 0, 10.0)
+    arm.send_feedback(2.0, math.radians(60.0))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(90.0), 1.0)]))
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+    assert planner.plan.start_time == pytest.approx(2.0, abs=1e-12)
