@@ -2,7 +2,8 @@
 
 A node's ``main`` is one line: ``return run_node(PlantNode, args)``. A configuration error
 (``ParameterError``) is reported in one line and exits with code 2; SIGINT/SIGTERM end the spin
-and exit with 0; any other exception propagates (non-zero exit).
+and exit with 0 (an exception a callback raises while the signal shuts the context down counts as
+part of that); any other exception propagates (non-zero exit).
 """
 
 from __future__ import annotations
@@ -42,6 +43,12 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
         print(f"[mm_arm] {err}", file=sys.stderr)
         code = EXIT_RUNTIME_ERROR
     except (KeyboardInterrupt, ExternalShutdownException):
+        code = EXIT_OK
+    except Exception:
+        # A signal shuts the context down while a callback may still be running (a timer
+        # querying the graph, say): what that callback raises then is part of shutting down.
+        if rclpy.ok():
+            raise
         code = EXIT_OK
     finally:
         if node is not None:
