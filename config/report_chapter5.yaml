@@ -42,5 +42,12 @@
       max_motor_speed: 4000.0
       resync_after: 10
     initial_mass_estimate: 0.35
+    supervisor:
+      enabled: true
+      range_margin: 0.08726646259971647
+      max_tracking_error: 0.08726646259971647
+      dead_encoder_window: 0.1
+      dead_encoder_speed: 30.0
+      stop_timeout: 0.5
     control_period: 0.001
     counts_per_turn: 512

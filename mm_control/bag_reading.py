@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from mm_control.fault_report import fault_records, safety_records
 from mm_control.run_data import (
     BALANCING_STATE,
     FLOAT_TOPICS,
@@ -382,6 +383,16 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
                 )
                 diag.last[st.name] = {kv.key: kv.value for kv in st.values}
                 diag.worst_level[st.name] = max(diag.worst_level.get(st.name, 0), level)
+
+        def messages(rel: str) -> list[Any]:
+            return [reader.deserialize(raw, msgtypes[rel]) for raw in data.get(rel, [])]
+
+        faults = fault_records(messages(topics.FAULTS))
+        safety = [
+            rec
+            for rel in (topics.TRACKING_SAFETY, topics.BALANCING_SAFETY)
+            for rec in safety_records(rel.split("/")[0], messages(rel))
+        ]
     consequence = {TRACKING_STATE: ": phi_d is the recorded plans sampled at the sample times"}
     for rel in (topics.MOTOR_FEEDBACK, TRACKING_STATE, BALANCING_STATE):
         if not counts.get(rel):
@@ -403,6 +414,8 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
         diagnostics=diag,
         message_counts=counts,
         notes=notes,
+        faults=faults,
+        safety=safety,
     )
 
 

@@ -41,6 +41,7 @@ from mm_control.linear_schemes import (
 )
 from mm_control.measurement import MeasurementConfig
 from mm_control.model import VoltageModel
+from mm_control.supervisor import SupervisorConfig
 from mm_control.tracking import TrackingConfig, TrackingController
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 from mm_sim.params import PlantParams
@@ -60,6 +61,7 @@ class ControllerConfig(Validated):
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     initial_mass_estimate: float = quantity(0.35, "kg", 0.0, 10.0, "m_hat before any estimate")
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
 
     def check_consistency(self) -> None:
         if self.law not in LAWS:

@@ -13,6 +13,12 @@ filters restart; a non-finite sample is never shown to the law. The command is c
 the amplifier's +-27.5 V before publishing. After each answer the node publishes its
 internal state on ``~/state`` (sensor_msgs/JointState: ``name`` = signal names,
 ``position`` = values, stamp = the sample's) for recording and analysis.
+
+Every plausible sample also goes through the node's ``SafetySupervisor`` (``supervisor.py``,
+against the plan in force): on a trip the node publishes why on ``~/safety``
+(diagnostic_msgs/DiagnosticArray, latched), then holds the link where it was (STOPPING: new
+plans are ignored) or commands 0 V (ZEROED), until ``~/reset_supervisor`` (std_srvs/Trigger)
+is called; after a reset the link holds where it is until the next plan.
 """
 
 from __future__ import annotations
@@ -23,10 +29,12 @@ import numbers
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from mm_control.controller_config import ControllerPair, build_controllers, default_config
@@ -38,6 +46,7 @@ from mm_control.measurement import (
 )
 from mm_control.planner import CubicPlan, PlanningError
 from mm_control.planner_node import knots_to_plan
+from mm_control.supervisor import OK, ZEROED, SafetySupervisor, Verdict
 from mm_msgs_py import topics
 from mm_msgs_py.messages import (
     MessageFormatError,
@@ -47,12 +56,14 @@ from mm_msgs_py.messages import (
     ns_to_stamp,
 )
 from mm_msgs_py.parameters import declare_config, read_config
-from mm_msgs_py.qos import STREAM_QOS, qos_for
+from mm_msgs_py.qos import LATCHED_QOS, STREAM_QOS, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 STATE_TOPIC = "~/state"
+SAFETY_TOPIC = "~/safety"
+SAFETY_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
 class ControllerNode(Node):
@@ -81,12 +92,20 @@ class ControllerNode(Node):
         self._period = float(period)
         self._pending_plan: CubicPlan | None = None
         self._apply_plan: Callable[[CubicPlan], None] | None = None
+        self.plan: CubicPlan | None = None  # the plan in force (what the supervisor checks)
         self.plans_received = 0
+        self.supervisor = SafetySupervisor(self.config.supervisor, transmission)
+        self._last_t = 0.0
         self._last_stamp: int | None = None
         self.answered = 0
         self.ignored_repeats = 0
         self._command_pub = self.create_publisher(Float64, command_topic, qos_for(command_topic))
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
+        self._safety_pub = self.create_publisher(DiagnosticArray, SAFETY_TOPIC, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset_supervisor", self._on_reset_supervisor)
+        self.create_subscription(
+            JointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos_for(topics.TRAJECTORY)
+        )
         self._command = Float64()
         self._state_msg = JointState()
         # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
@@ -100,13 +119,68 @@ class ControllerNode(Node):
         )
 
     def follow_trajectory(self, apply: Callable[[CubicPlan], None]) -> None:
-        """Subscribe to the latched ``trajectory``; each plan is handed to ``apply`` at the
-        first sample at or after its start (until then the previous plan runs), so a plan
-        announced ahead of its start time switches in exactly then."""
+        """Hand each plan of the latched ``trajectory`` to ``apply`` at the first sample at
+        or after its start (until then the previous plan runs), so a plan announced ahead of
+        its start time switches in exactly then. (Every controller node subscribes to the
+        plan, for its supervisor; only a law that follows it gets it.)"""
         self._apply_plan = apply
-        self.create_subscription(
-            JointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos_for(topics.TRAJECTORY)
+
+    def _set_plan(self, plan: CubicPlan) -> None:
+        self.plan = plan
+        if self._apply_plan is not None:
+            self._apply_plan(plan)
+
+    # --- supervisor ----------------------------------------------------------------------
+    def _publish_safety(self, verdict: Verdict, stamp_ns: int, event: str) -> None:
+        arr = DiagnosticArray()
+        ns_to_stamp(stamp_ns, arr.header.stamp)
+        values = {
+            "mode": verdict.name,
+            "event": event,
+            "hold_angle_deg": f"{math.degrees(verdict.hold_angle):.6f}",
+            "trips": str(self.supervisor.trips),
+        }
+        arr.status.append(
+            DiagnosticStatus(
+                level=SAFETY_LEVELS[verdict.mode],
+                name=self.get_name(),
+                message=verdict.reason or "ok",
+                hardware_id="mm_arm",
+                values=[KeyValue(key=k, value=v) for k, v in values.items()],
+            )
         )
+        self._safety_pub.publish(arr)
+
+    def _on_verdict(self, t: float, verdict: Verdict, stamp_ns: int) -> None:
+        text = f"supervisor -> {verdict.name}: {verdict.reason}"
+        if verdict.mode == ZEROED:  # (rclpy: one severity per call site)
+            self.get_logger().error(text)
+        else:
+            self.get_logger().warning(text)
+        self._pending_plan = None  # latched: no plan is followed until a reset
+        self._set_plan(CubicPlan.hold(t, verdict.hold_angle))
+        self._publish_safety(verdict, stamp_ns, "trip")
+
+    def reset_supervisor(self) -> str:
+        """Clear a latched trip: the link holds where it was last measured."""
+        was = self.supervisor.mode
+        verdict = self.supervisor.reset()
+        if was == OK:
+            return "supervisor was not tripped"
+        if math.isfinite(verdict.hold_angle):
+            self._set_plan(CubicPlan.hold(self._last_t, verdict.hold_angle))
+        self._publish_safety(verdict, round(self._last_t * 1e9), "reset")
+        message = (
+            f"supervisor reset at t={self._last_t:.3f} s: holding "
+            f"{math.degrees(verdict.hold_angle):.2f} deg until the next plan"
+        )
+        self.get_logger().info(message)
+        return message
+
+    def _on_reset_supervisor(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        response.message = self.reset_supervisor()
+        response.success = True
+        return response
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -177,6 +251,8 @@ class ControllerNode(Node):
                     "holding the last command",
                     throttle_duration_sec=1.0,
                 )
+                if self.supervisor.mode == ZEROED:
+                    self._command.data = 0.0
                 self._command_pub.publish(self._command)  # the answer: the last command
                 self.answered += 1
                 return
@@ -187,13 +263,19 @@ class ControllerNode(Node):
             self._processor = MeasurementProcessor(self.config.measurement, self._transmission)
         self._glitches = 0
         self._last_good = fb
-        t = fb.stamp_ns * 1e-9
+        self._last_t = t = fb.stamp_ns * 1e-9
         pending = self._pending_plan
-        if pending is not None and self._apply_plan is not None and t >= pending.start_time:
-            self._apply_plan(pending)
+        if pending is not None and t >= pending.start_time:
             self._pending_plan = None
+            if self.supervisor.mode == OK:
+                self._set_plan(pending)
         measurement = self._processor.update(t, dt, fb)
-        volts = self.control(t, dt, measurement)
+        plan = self.plan
+        reference = plan.sample(t).pos if plan is not None else None
+        verdict = self.supervisor.update(t, dt, fb, measurement, reference)
+        if verdict.changed:
+            self._on_verdict(t, verdict, fb.stamp_ns)
+        volts = 0.0 if verdict.mode == ZEROED else self.control(t, dt, measurement)
         if not math.isfinite(volts):
             self.get_logger().error(
                 "non-finite command replaced by 0 V", throttle_duration_sec=1.0
@@ -201,6 +283,7 @@ class ControllerNode(Node):
             volts = 0.0
         names, values = self.state_signals()
         if names:
+            names, values = [*names, "safety_mode"], [*values, verdict.mode]
             state = self._state_msg
             ns_to_stamp(fb.stamp_ns, state.header.stamp)
             if len(state.name) != len(names):  # the names do not change: set them once

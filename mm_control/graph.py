@@ -128,6 +128,7 @@ class LockstepGraph:
         self._goals = [(0.0, scenario.start_goal)] if scenario.start_goal else []
         self._goals += list(scenario.goals)
         self._payloads = sorted(scenario.payload_changes)
+        self._resets = sorted(scenario.resets)
         self._expected_plans = 1  # the planner's hold plan, made on the first feedback
         self._truth: list[tuple] = []
         self._tracking_rows: dict[int, tuple[float, float]] = {}
@@ -141,8 +142,10 @@ class LockstepGraph:
         planner = self.planner
         if planner.plans_published + len(planner.rejected) < self._expected_plans:
             return False
-        followers = [self.tracking] + ([self.balancing] if self.balancing.follows_plan else [])
-        return all(f.plans_received >= planner.plans_published for f in followers)
+        # every controller node takes the plan (for its supervisor), not only the followers
+        return all(
+            f.plans_received >= planner.plans_published for f in (self.tracking, self.balancing)
+        )
 
     def _on_sample(self, plant: JointPlant) -> bool:
         t, period = plant.time, plant.period
@@ -156,6 +159,13 @@ class LockstepGraph:
             result = self.plant.set_parameters([Parameter("payload_mass", value=mass)])[0]
             if not result.successful:
                 raise ValueError(f"payload change to {mass} kg refused: {result.reason}")
+        while self._resets and t >= self._resets[0][0] - 1e-9:
+            what = self._resets.pop(0)[1]  # the services' own code, called in-process
+            if what in ("amplifier", "all"):
+                self.plant.reset_amplifiers()
+            if what in ("supervisor", "all"):
+                self.tracking.reset_supervisor()
+                self.balancing.reset_supervisor()
         g = plant.ground_truth
         self._truth.append(
             (

@@ -20,8 +20,10 @@ is read (8 bytes), so following the plant's clock costs next to nothing.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -105,6 +107,29 @@ class PlannerNode(Node):
             raw=True,
         )
         self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
+        # The tracking controller's supervisor: after a trip the arm holds elsewhere than the
+        # plan, so goals are refused until a reset, and the next plan starts where it holds.
+        self.stopped: str | None = None
+        self.create_subscription(
+            DiagnosticArray,
+            topics.TRACKING_SAFETY,
+            self._on_safety,
+            qos_for(topics.TRACKING_SAFETY),
+        )
+
+    def _on_safety(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                hold = math.radians(float(values["hold_angle_deg"]))
+            except (KeyError, ValueError):
+                continue
+            self.stopped = None if values.get("mode") == "ok" else status.message
+            if math.isfinite(hold):
+                self.plan = CubicPlan.hold(self.now_s(), hold)
+            self.get_logger().warning(
+                f"supervisor {values.get('mode')}: planning from {math.degrees(hold):.2f} deg"
+            )
 
     def _on_feedback(self, data: bytes) -> None:
         if self._latest_feedback_ns is not None:
@@ -135,6 +160,11 @@ class PlannerNode(Node):
             ]
             if self.plan is None:
                 raise PlanningError("no feedback yet: the link angle to start from is unknown")
+            if self.stopped is not None:
+                raise PlanningError(
+                    f"the supervisor stopped the arm ({self.stopped}); "
+                    "call ~/reset_supervisor on both controllers first"
+                )
             plan = replan(self.plan, start, points, self.limits)
         except (PlanningError, MessageFormatError) as err:
             self.rejected.append(str(err))

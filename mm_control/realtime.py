@@ -4,7 +4,8 @@ Starts ``mm_plant`` (mode realtime, the scenario's plant parameters), ``mm_plann
 controllers (the scenario's controller parameter file) and, when recording, ``mm_recorder``,
 each as its own process with ``--ros-args``; this process drives the scenario's events on the
 plant's clock (goals on ``goal``, payload changes as ``payload_mass`` parameter sets on the
-plant through its parameter service), waits for the plant to reach the scenario's duration,
+plant through its parameter service, resets as calls of the reset services; faults are the
+plant's ``faults`` parameter), waits for the plant to reach the scenario's duration,
 then stops every process it started with SIGINT (by PID) and waits for each to exit.
 """
 
@@ -49,6 +50,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
 
     from mm_control.graph import ScenarioDriver
     from mm_msgs_py import topics
@@ -97,6 +99,20 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             scenario.goals
         )
         payloads = list(scenario.payload_changes)
+        resets = sorted(scenario.resets)
+        services = {
+            "amplifier": ["mm_plant/reset_amplifier"],
+            "supervisor": [
+                "mm_tracking_controller/reset_supervisor",
+                "mm_balancing_controller/reset_supervisor",
+            ],
+        }
+        services["all"] = services["amplifier"] + services["supervisor"]
+        clients = {
+            name: listener.create_client(Trigger, name)
+            for names in services.values()
+            for name in names
+        }
         deadline = time.monotonic() + STARTUP_TIMEOUT
         shown = 0.0
         while plant.poll() is None:
@@ -114,6 +130,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
                 )
             while payloads and t >= payloads[0][0]:
                 params.set_parameters([Parameter("payload_mass", value=payloads.pop(0)[1])])
+            while resets and t >= resets[0][0]:
+                for name in services[resets.pop(0)[1]]:
+                    clients[name].call_async(Trigger.Request())
             if time.monotonic() - shown > 0.25:
                 shown = time.monotonic()
                 sys.stderr.write(f"\r{t:6.2f} / {scenario.duration:.2f} s (real time)")

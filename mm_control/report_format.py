@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
+from mm_control.fault_report import format_fault_responses
 from mm_control.run_report import Report
 from mm_msgs_py import topics
 
@@ -219,6 +220,11 @@ def format_report(report: Report, max_events: int = 10) -> str:
         for name, kv in r.diagnostics.items():
             level = levels.get(r.diagnostics_worst_level.get(name, 0), "?")
             out.append(f"  {name} [{level}]: " + ", ".join(f"{k}={v}" for k, v in kv.items()))
+    if r.faults:
+        out += ["", *format_fault_responses(r.faults)]
+    if r.safety:
+        out += ["", "Supervisor verdicts:"]
+        out += [f"  {v.t:.3f} s {v.node} {v.event} -> {v.mode}: {v.reason}" for v in r.safety]
     for note in r.notes:
         out.append(f"note: {note}")
     return "\n".join(out)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mm_control.fault_report import FaultRecord, SafetyRecord
 from mm_control.planner import CubicPlan
 from mm_msgs_py import topics
 from mm_msgs_py.messages import GoalPoint, TrajectoryKnots
@@ -126,6 +127,8 @@ class RunData:
     diagnostics: DiagnosticsSummary
     message_counts: dict[str, int]  # topic (relative to the namespace) -> messages
     notes: list[str] = field(default_factory=list)
+    faults: list[FaultRecord] = field(default_factory=list)  # from plant/faults
+    safety: list[SafetyRecord] = field(default_factory=list)  # the supervisors' verdicts
 
     @property
     def t(self) -> np.ndarray:

@@ -25,12 +25,13 @@ Metrics (definitions in ``mm_control.metrics``; angles reported in degrees, nut 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from mm_control import metrics
+from mm_control.fault_report import FaultResponse, SafetyRecord, fault_responses
 from mm_control.run_data import DEG, MOTORS, PayloadChange, RunData
 from mm_control.run_signals import AnalysisConfig, Signals, signals
 
@@ -159,6 +160,8 @@ class Report:
     diagnostics_worst_level: dict[str, int]  # status -> highest level seen (0 OK, 1 WARN, 2 ERROR)
     notes: list[str]
     thresholds: dict[str, float]
+    faults: list[FaultResponse] = field(default_factory=list)
+    safety: list[SafetyRecord] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -486,6 +489,10 @@ def analyze(run: RunData, config: AnalysisConfig | None = None) -> Report:
         diagnostics=run.diagnostics.last,
         diagnostics_worst_level=run.diagnostics.worst_level,
         notes=list(run.notes),
+        faults=fault_responses(
+            t, err, run.faults, run.safety, s.period, cfg.tracking_spec_deg / DEG
+        ),
+        safety=list(run.safety),
         thresholds={
             "tracking_spec_deg": cfg.tracking_spec_deg,
             "settling_threshold": cfg.settling_threshold,

@@ -12,6 +12,8 @@
       - {t: 1.0, payload: 2.0}                      # pick / place [kg]
       - {t: 3.0, goal_deg: 40, duration: 1.5}      # cubic move, at rest at the end
       - {t: 8.5, points: [{deg: 100, t: 1.0}, {deg: 140, t: 2.0}]}   # via points
+      - {t: 9.0, fault: encoder_glitch, motor: micro, counts: 400}  # see mm_sim.faults
+      - {t: 9.5, reset: supervisor}               # amplifier | supervisor | all
     record:
       enabled: true
       topics: []                        # empty = every topic of the graph
@@ -19,7 +21,9 @@
 
 An unknown key, a value of the wrong type or out of range, or an impossible event (a goal
 outside 30..150 deg, a non-positive duration, times out of order, an event after the end)
-raises ``ScenarioError`` naming it.
+raises ``ScenarioError`` naming it. Fault events become the plant's ``faults`` parameter (so
+every runner injects them at the same plant time); resets call ``~/reset_amplifier`` on the
+plant and/or ``~/reset_supervisor`` on both controllers.
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ import yaml
 
 from mm_control.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
 from mm_control.scenarios import Scenario
+from mm_msgs_py.validation import ParameterError
+from mm_sim.faults import Fault, fault_from_mapping
 from mm_sim.params import InitialConditions, LinkParams
 from mm_sim.plant_node import PARAMETERS as PLANT_PARAMETERS
 
@@ -70,7 +76,9 @@ TOP_KEYS = {
 VARIANT_KEYS = {"name", "controller_config", "controller"}
 RECORD_KEYS = {"enabled", "topics", "topic_regex"}
 PLANT_EXTRA_KEYS = {"initial_link_angle_deg"}
-CONTROLLED_PLANT_KEYS = {"duration", "seed", "mode"}  # set by the runner, not the file
+# set by the runner (faults: from the events), not the file
+CONTROLLED_PLANT_KEYS = {"duration", "seed", "mode", "faults", "inject_fault"}
+RESETS = ("amplifier", "supervisor", "all")
 
 
 class ScenarioError(ValueError):
@@ -193,6 +201,8 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
     initial, plant = _plant(raw.get("plant"))
     limits = PlannerLimits()
     goals, payloads, last_t = [], [], 0.0
+    faults: list[Fault] = []
+    resets: list[tuple[float, str]] = []
     events = raw.get("events") or []
     if not isinstance(events, list):
         raise ScenarioError("events must be a list")
@@ -209,8 +219,20 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
             payloads.append((t, _number(f"{where}.payload", event["payload"], 0.0, 5.0)))
         elif "goal_deg" in event or "points" in event:
             goals.append((t, _goal_points(where, event, limits)))
+        elif "fault" in event:
+            try:
+                faults.append(fault_from_mapping(event, where))
+            except ParameterError as err:
+                raise ScenarioError(str(err)) from None
+        elif "reset" in event:
+            _keys(where, event, {"t", "reset"})
+            if event["reset"] not in RESETS:
+                raise ScenarioError(f"{where}.reset = {event['reset']!r} is not one of {RESETS}")
+            resets.append((t, str(event["reset"])))
         else:
-            raise ScenarioError(f"{where}: an event needs 'payload', 'goal_deg' or 'points'")
+            raise ScenarioError(
+                f"{where}: an event needs 'payload', 'goal_deg', 'points', 'fault' or 'reset'"
+            )
     name = raw.get("name", path.stem)
     config = raw.get("controller_config", "controllers.yaml")
     config_path = _resolve(config, path)
@@ -231,7 +253,11 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         duration=duration,
         goals=tuple(goals),
         payload_changes=tuple(payloads),
+        faults=tuple(faults),
+        resets=tuple(resets),
     )
+    if faults:
+        plant["faults"] = yaml.safe_dump([dataclasses.asdict(f) for f in faults])
     overrides = _controller_overrides("controller", raw.get("controller"))
     spec = ScenarioSpec(scenario, seed, config_path, plant, record, path, overrides)
     variants = []

@@ -50,6 +50,8 @@ class Scenario:
     duration: float
     goals: tuple[tuple[float, tuple[ViaPoint, ...]], ...] = ()  # later goals (t, points)
     payload_changes: tuple[tuple[float, float], ...] = ()  # (t, kg)
+    faults: tuple[Any, ...] = ()  # mm_sim.faults.Fault, injected by the plant
+    resets: tuple[tuple[float, str], ...] = ()  # (t, "amplifier" | "supervisor" | "all")
     phases: tuple[Phase, ...] = field(default_factory=tuple)
 
     def initial_plan(self) -> CubicPlan:

@@ -50,10 +50,13 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     topics.MASS_ESTIMATE: EVENT_QOS,
     topics.GROUND_TRUTH: STREAM_QOS,
     topics.DIAGNOSTICS: EVENT_QOS,
+    topics.FAULTS: EVENT_QOS,
     topics.GOAL: EVENT_QOS,
     topics.TRAJECTORY: LATCHED_QOS,
     topics.TRACKING_STATE: STREAM_QOS,
     topics.BALANCING_STATE: STREAM_QOS,
+    topics.TRACKING_SAFETY: LATCHED_QOS,
+    topics.BALANCING_SAFETY: LATCHED_QOS,
 }
 
 

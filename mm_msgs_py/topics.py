@@ -11,8 +11,10 @@
 | payload/mass_estimate         | std_msgs/msg/Float64 [kg]      | tracking -> balancing   |
 | plant/ground_truth            | sensor_msgs/msg/JointState     | plant -> recorder/tests |
 | plant/diagnostics             | diagnostic_msgs/msg/DiagnosticArray | plant -> anyone    |
+| plant/faults                  | diagnostic_msgs/msg/DiagnosticArray | plant -> analysis  |
 | mm_tracking_controller/state  | sensor_msgs/msg/JointState     | tracking -> analysis    |
 | mm_balancing_controller/state | sensor_msgs/msg/JointState     | balancing -> analysis   |
+| mm_*_controller/safety        | diagnostic_msgs/msg/DiagnosticArray | supervisor -> planner |
 
 The two state topics are each controller's ``~/state`` (name = signal names, position =
 values, stamp = the feedback sample answered).
@@ -32,9 +34,13 @@ TRAJECTORY = "trajectory"
 MASS_ESTIMATE = "payload/mass_estimate"
 GROUND_TRUTH = "plant/ground_truth"
 DIAGNOSTICS = "plant/diagnostics"
+FAULTS = "plant/faults"  # an injected fault's start / end
 # The controllers' internal state ("~/state" of each node, resolved under its node name).
 TRACKING_STATE = "mm_tracking_controller/state"
 BALANCING_STATE = "mm_balancing_controller/state"
+# Their supervisors' verdicts ("~/safety": a trip or a reset, latched).
+TRACKING_SAFETY = "mm_tracking_controller/safety"
+BALANCING_SAFETY = "mm_balancing_controller/safety"
 
 # Joint and motor names used in JointState / JointTrajectory messages.
 MICRO_MOTOR = "micro_motor"
@@ -53,8 +59,11 @@ TOPIC_TYPES: dict[str, str] = {
     MASS_ESTIMATE: "std_msgs/msg/Float64",
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    FAULTS: "diagnostic_msgs/msg/DiagnosticArray",
     TRACKING_STATE: "sensor_msgs/msg/JointState",
     BALANCING_STATE: "sensor_msgs/msg/JointState",
+    TRACKING_SAFETY: "diagnostic_msgs/msg/DiagnosticArray",
+    BALANCING_SAFETY: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 

@@ -2,10 +2,11 @@
 
 The bridge applies the commanded voltage, clamped to +-V_max. A NaN or infinite command is not
 a voltage: the bridge applies 0 V (which shorts the motor terminals: back-EMF braking) and
-counts it. The current limit acts on the applied voltage, as a current-limited bridge does: the
-plant lowers |V| until the current at the end of the period is at the limit (see
-``JointPlant``). This module keeps the limit in force and the surge budget; its law is in
-``AmplifierParams``.
+counts it. A tripped bridge (its current passed ``overcurrent_trip_current``, or a fault
+tripped it) applies 0 V whatever the command, until ``reset``. The current limit acts on the
+applied voltage, as a current-limited bridge does: the plant lowers |V| until the current at
+the end of the period is at the limit (see ``JointPlant``). This module keeps the limit in
+force and the surge budget; its law is in ``AmplifierParams``.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ class AmplifierStatus:
     current_limited_periods: int = 0  # periods in which the current limit lowered |V|
     time_above_continuous: float = 0.0  # s in the present run above the continuous current
     longest_run_above_continuous: float = 0.0  # s
+    tripped: bool = False  # over-current trip: output off (0 V) until reset
+    trips: int = 0
+    trip_reason: str = ""
 
 
 class HBridge:
@@ -44,6 +48,8 @@ class HBridge:
         self._full = params.surge_duration
         self._quiet_current = params.continuous_current * (1.0 + AT_LIMIT_RTOL)
         self._continuous_only = False
+        # trip threshold (inf: the bridge never trips by itself, only by an injected fault)
+        self._trip_current = params.overcurrent_trip_current or math.inf
         self.status = AmplifierStatus(
             current_limit=params.surge_current, surge_budget=params.surge_duration
         )
@@ -51,6 +57,8 @@ class HBridge:
 
     def command(self, volts: float) -> float:
         """The voltage the bridge will try to apply for a command (clamped, NaN -> 0 V)."""
+        if self.status.tripped:  # output stage off: the motor terminals see 0 V
+            return 0.0
         v_max = self._v_max
         if -v_max <= volts <= v_max:  # the common case first (False for NaN)
             return float(volts)
@@ -60,6 +68,19 @@ class HBridge:
         self.status.clamped_commands += 1
         return math.copysign(v_max, volts)
 
+    def trip(self, reason: str) -> None:
+        """Latch the output off (0 V) until ``reset``; a trip while tripped is not counted."""
+        s = self.status
+        if not s.tripped:
+            s.tripped, s.trip_reason = True, reason
+            s.trips += 1
+
+    def reset(self) -> bool:
+        """Clear a trip; True if the bridge was tripped."""
+        was = self.status.tripped
+        self.status.tripped, self.status.trip_reason = False, ""
+        return was
+
     @property
     def current_limit(self) -> float:
         return self.status.current_limit
@@ -67,6 +88,8 @@ class HBridge:
     def end_period(self, current: float, limited: bool) -> None:
         """Book one period that ended with ``current`` [A]; update the budget and the limit."""
         s = self.status
+        if abs(current) > self._trip_current:
+            self.trip(f"over-current {abs(current):.3g} A > {self._trip_current:g} A")
         if not limited and abs(current) <= self._quiet_current and s.surge_budget >= self._full:
             s.time_above_continuous = 0.0  # the common case: nothing else changes
             return

@@ -1,7 +1,7 @@
 """What the plant reports on ``plant/diagnostics``, as plain data (ROS-free).
 
-``plant_statuses(plant)`` gives one ``StatusReport`` per concern: each amplifier (current limit
-in force, surge budget, limited periods, clamped and invalid commands, longest run above the
+``plant_statuses(plant)`` gives one ``StatusReport`` per concern: each amplifier (trip, current
+limit in force, surge budget, limited periods, clamped and invalid commands, longest run above the
 continuous current), each motor's ratings (peak / RMS torque, time over the rated speed and
 continuous torque) and the hard stops. The node adds its timing status and turns them into
 diagnostic_msgs; the synthetic bag writer uses the same reports.
@@ -14,7 +14,7 @@ from typing import Any
 
 from mm_sim.plant import JointPlant
 
-OK, WARN = 0, 1  # diagnostic_msgs/DiagnosticStatus levels
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
 
 @dataclass(frozen=True)
@@ -43,9 +43,13 @@ def plant_statuses(plant: JointPlant) -> list[StatusReport]:
         out.append(
             StatusReport(
                 f"mm_plant: {label} amplifier",
-                WARN if warn else OK,
-                "current limit / clamp / invalid",
+                ERROR if s.tripped else WARN if warn else OK,
+                f"TRIPPED ({s.trip_reason}): output off until reset"
+                if s.tripped
+                else "current limit / clamp / invalid",
                 {
+                    "tripped": s.tripped,
+                    "trips": s.trips,
                     "current_limit_A": s.current_limit,
                     "surge_budget_s": s.surge_budget,
                     "current_limited_periods": s.current_limited_periods,

@@ -114,6 +114,9 @@ class AmplifierParams(Validated):
     surge_current: float = quantity(6.0, "A", 1e-3, 200.0, "max. surge current")
     surge_duration: float = quantity(0.2, "s", 0.0, 10.0, "longest surge")
     surge_recovery_time: float = quantity(2.0, "s", 1e-3, 1e3, "time to refill an empty budget")
+    overcurrent_trip_current: float = quantity(
+        0.0, "A", 0.0, 1e3, "a period ending above this trips the bridge (latched); 0 = never"
+    )
 
     def check_consistency(self) -> None:
         if self.surge_current < self.continuous_current:

@@ -112,6 +112,7 @@ class JointPlant:
             micro=RatingMonitor(params.micro.rated_speed, params.micro.rated_torque),
             macro=RatingMonitor(params.macro.rated_speed, params.macro.rated_torque),
         )
+        self._locked: list[float | None] = [None, None]  # stuck rotors: the angle they hold
         self._applied = (0.0, 0.0)
         self._commanded = (0.0, 0.0)
         self._inductive = params.inductive
@@ -132,6 +133,19 @@ class JointPlant:
         """A pick or a place, effective from the next period; motor angles and rates are kept."""
         check_value("payload_mass", payload_mass, spec_of(InitialConditions, "payload_mass"))
         self._integrator.set_payload_mass(float(payload_mass))
+
+    def lock_motor(self, motor: int, locked: bool) -> None:
+        """A seized rotor (0 = micro, 1 = macro): from now its angle is held and its rate is 0
+        at the end of every period (within a period the integrator does not know it)."""
+        index = (BETA, THETA)[motor]
+        if not locked:
+            self._locked[motor] = None
+        elif self._locked[motor] is None:
+            self._locked[motor] = self._x[index]
+
+    @property
+    def locked_motors(self) -> tuple[bool, bool]:
+        return self._locked[0] is not None, self._locked[1] is not None
 
     def step(self, v_micro: float, v_macro: float) -> None:
         """Apply the two voltage commands [V] for one period, then take the next sample."""
@@ -157,6 +171,9 @@ class JointPlant:
             if over_M:
                 v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
             x = self._integrator.step(x0, v_m, v_M, h)
+            i_m, i_M = self._currents(x, v_m, v_M)
+        if self._locked[0] is not None or self._locked[1] is not None:
+            x = self._hold_locked(x0, x, (v_m, v_M))
             i_m, i_M = self._currents(x, v_m, v_M)
         self._x = x
         self._applied = (v_m, v_M)
@@ -224,6 +241,27 @@ class JointPlant:
         )
 
     # --- internals ----------------------------------------------------------------------
+    def _hold_locked(
+        self, x0: list[float], x: list[float], volts: tuple[float, float]
+    ) -> list[float]:
+        """A locked rotor: angle held, rate 0, and (inductive) its current as a stalled motor's
+        over the period, I = V/R + (I0 - V/R) e^{-h R/L}: no back-EMF, so the back-EMF
+        velocity the amplifier measures is (V - R I)/k_b = L I'/k_b, near 0."""
+        x = list(x)
+        motors = (self.params.micro, self.params.macro)
+        states = ((BETA, BETA_RATE, MICRO_CURRENT), (THETA, THETA_RATE, MACRO_CURRENT))
+        for motor, (angle, rate, current) in enumerate(states):
+            held = self._locked[motor]
+            if held is None:
+                continue
+            x[angle], x[rate] = held, 0.0
+            if self._inductive:
+                m, v = motors[motor], volts[motor]
+                stall = v / m.resistance
+                decay = math.exp(-self.period / m.electrical_time_constant)
+                x[current] = stall + (x0[current] - stall) * decay
+        return x
+
     def _currents(self, x: list[float], v_m: float, v_M: float) -> tuple[float, float]:
         if self._inductive:
             return x[MICRO_CURRENT], x[MACRO_CURRENT]

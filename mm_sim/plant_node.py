@@ -13,6 +13,13 @@ lockstep  The plant owns time (from 0). Sample k goes out; the plant waits for o
 realtime  A wall-clock timer steps the plant; the last command is held (zero-order hold); a
           period without a new command counts as late; after ``watchdog_timeout`` without any
           command both amplifiers are zeroed until commands return.
+
+Faults (``mm_sim.faults``) come from the ``faults`` parameter (scheduled, YAML list) or, at run
+time, from setting ``inject_fault`` (one YAML mapping; it starts now unless it says later).
+Each fault's start and end go out on ``plant/faults``. A sample lost on its way (feedback
+loss, the first samples of a latency) cannot be answered: in lockstep the amplifiers hold the
+last commands for that period and the next sample follows at once, as in real time. A tripped
+amplifier stays off until ``~/reset_amplifier`` (std_srvs/Trigger) is called.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from mm_msgs_py import topics
 from mm_msgs_py.messages import ns_to_stamp
@@ -36,12 +44,14 @@ from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.diagnostics import StatusReport, plant_statuses
-from mm_sim.params import InitialConditions, PlantParams, SensorParams
+from mm_sim.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
+from mm_sim.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
 from mm_sim.plant import JointPlant
 
 MODES = ("lockstep", "realtime")
 DIAGNOSTICS_PERIOD = 0.1  # s of plant time
 MAX_CATCHUP = 20  # realtime: most periods integrated in one late tick
+LOST_BURST = 100  # lockstep: lost samples skipped in one callback before yielding
 
 # name: (default, description). Ranges come from the dataclass declarations.
 PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -63,8 +73,11 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "peer_timeout": (10.0, "lockstep: fail when a command is this late [s wall]"),
     "resend_period": (0.2, "lockstep: re-send an unanswered sample after this [s wall]"),
     "watchdog_timeout": (0.05, "realtime: zero the amplifiers after this without commands [s]"),
+    "overcurrent_trip_current": (0.0, "trip an amplifier above this current [A]; 0 = never"),
+    "faults": ("", "scheduled faults: a YAML list of fault mappings (see mm_sim.faults)"),
+    "inject_fault": ("", "run time: one YAML fault mapping, injected now (or at its start)"),
 }
-RUNTIME_SETTABLE = {"payload_mass"}
+RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}
 POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
 
 
@@ -97,6 +110,9 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
             velocity_filter_time_constant=float(values["velocity_filter_time_constant"]),
             current_noise_std=float(values["current_noise_std"]),
         ),
+        amplifier=AmplifierParams(
+            overcurrent_trip_current=float(values["overcurrent_trip_current"])
+        ),
     )
     initial = InitialConditions(
         link_angle=float(values["initial_link_angle"]),
@@ -125,6 +141,15 @@ class PlantNode(Node):
         self._start_delay = float(values["start_delay"])
         self._peers_found_at: float | None = None
         self.plant = JointPlant(self.params, initial, seed=values["seed"])
+        self.faults = FaultInjector(
+            self.params.control_period,
+            values["seed"],
+            (self.params.micro.back_emf_constant, self.params.macro.back_emf_constant),
+        )
+        for fault in parse_faults(str(values["faults"])):
+            self.faults.schedule(fault)
+        if values["inject_fault"]:
+            self.inject_fault(str(values["inject_fault"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.finished = False
         # In-process hook, called with the plant just before each new sample goes out (a
@@ -142,6 +167,10 @@ class PlantNode(Node):
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS)
         )
+        self._fault_pub = self.create_publisher(
+            DiagnosticArray, topics.FAULTS, qos_for(topics.FAULTS)
+        )
+        self.create_service(Trigger, "~/reset_amplifier", self._on_reset_amplifier)
         self._clock_pub = (
             self.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK))
             if self.mode == "lockstep"
@@ -164,6 +193,10 @@ class PlantNode(Node):
         self._truth_msg = JointState()
         self._clock_msg = Clock()
         self._diag_every = max(1, round(DIAGNOSTICS_PERIOD / self.params.control_period))
+        self._lost_in_a_row = 0
+        self._lost_pending = False  # lockstep: a burst of lost samples to go on with
+        self.feedback_published = 0
+        self.samples_published = 0
 
         self._micro: float | None = None  # answer to the pending sample (lockstep)
         self._macro: float | None = None
@@ -191,21 +224,97 @@ class PlantNode(Node):
 
     # --- parameters ----------------------------------------------------------------------
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
+        faults = []
         for change in changes:
             if change.name not in RUNTIME_SETTABLE:
                 return SetParametersResult(
                     successful=False, reason=f"{change.name} is read-only at run time"
                 )
             try:
-                check_value(change.name, change.value, spec_of(InitialConditions, change.name))
+                if change.name == "inject_fault":
+                    if not isinstance(change.value, str):
+                        raise ParameterError(
+                            f"inject_fault must be a YAML string, got {change.value!r}"
+                        )
+                    if change.value.strip():
+                        faults.append(self._parse_injection(change.value))
+                else:
+                    check_value(change.name, change.value, spec_of(InitialConditions, change.name))
             except ParameterError as err:
                 return SetParametersResult(successful=False, reason=str(err))
         for change in changes:  # all valid: apply
-            self.plant.set_payload_mass(float(change.value))
-            self.get_logger().info(
-                f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s"
-            )
+            if change.name == "payload_mass":
+                self.plant.set_payload_mass(float(change.value))
+                self.get_logger().info(
+                    f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s"
+                )
+        for fault in faults:
+            self._schedule_now(fault)
         return SetParametersResult(successful=True)
+
+    # --- faults ----------------------------------------------------------------------------
+    def _parse_injection(self, text: str) -> Any:
+        import yaml
+
+        try:
+            raw = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ParameterError(f"inject_fault: not YAML: {err}") from None
+        fault = fault_from_mapping(raw, "inject_fault")
+        now = self.plant.time
+        if ("start" in raw or "t" in raw) and fault.start < now - 1e-12:
+            raise ParameterError(
+                f"inject_fault: start {fault.start} s is in the past (plant time {now:.4f} s)"
+            )
+        return fault
+
+    def _schedule_now(self, fault: Any) -> None:
+        fault = self.faults.schedule_now(fault, self.plant.time + self.params.control_period)
+        self.get_logger().warning(f"fault scheduled: {fault.summary()}")
+
+    def inject_fault(self, text: str) -> None:
+        """Inject one fault given as YAML (what setting ``inject_fault`` does)."""
+        self._schedule_now(self._parse_injection(text))
+
+    def reset_amplifiers(self) -> str:
+        """Clear a latched amplifier trip (both bridges); the message says what was reset."""
+        amplifiers = (("micro", self.plant.micro_amplifier), ("macro", self.plant.macro_amplifier))
+        reset = [name for name, amp in amplifiers if amp.reset()]
+        message = (
+            f"{' and '.join(reset)} amplifier reset at t={self.plant.time:.3f} s"
+            if reset
+            else "no amplifier was tripped"
+        )
+        self.get_logger().info(message)
+        return message
+
+    def _on_reset_amplifier(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        response.message = self.reset_amplifiers()
+        response.success = True
+        return response
+
+    def _publish_fault_events(self, events: list[FaultEvent], offset_ns: int) -> None:
+        arr = DiagnosticArray()
+        ns_to_stamp(offset_ns + events[0].stamp_ns, arr.header.stamp)
+        for ev in events:
+            values = {"event": ev.event, "index": ev.index, **ev.fault.summary()}
+            values["at"] = ev.stamp_ns * 1e-9
+            arr.status.append(
+                DiagnosticStatus(
+                    level=DiagnosticStatus.WARN if ev.event == "start" else DiagnosticStatus.OK,
+                    name=f"mm_plant: fault {ev.index} {ev.fault.kind}",
+                    message=ev.event,
+                    hardware_id="mm_arm",
+                    values=[
+                        KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
+                        for k, v in values.items()
+                    ],
+                )
+            )
+            self.get_logger().warning(
+                f"fault {ev.index} {ev.fault.kind} {ev.event} at t={ev.stamp_ns * 1e-9:.3f} s"
+            )
+        self._fault_pub.publish(arr)
 
     # --- commands ----------------------------------------------------------------------
     def _on_micro(self, msg: Float64) -> None:
@@ -246,6 +355,7 @@ class PlantNode(Node):
         if self._micro is not None and self._macro is not None:
             v_m, v_M = self._micro, self._macro
             self._micro = self._macro = None
+            self._held = [v_m, v_M]  # held over a period whose sample is lost
             self._advance(v_m, v_M)
             if not self.finished:
                 self._publish_sample()
@@ -267,6 +377,10 @@ class PlantNode(Node):
     def _supervise(self) -> None:
         now = time.monotonic()
         if self.finished:
+            return
+        if self._lost_pending:  # lockstep: go on after a long burst of lost samples
+            self._lost_pending = False
+            self._skip_lost_sample()
             return
         if not self.started:
             missing = self._peers_missing()
@@ -360,6 +474,7 @@ class PlantNode(Node):
 
     # --- shared ----------------------------------------------------------------------
     def _advance(self, v_m: float, v_M: float) -> None:
+        self.faults.before_period(self.plant)
         self.plant.step(v_m, v_M)
         if self.duration and self.plant.time >= self.duration - 0.5 * self.params.control_period:
             self._publish_sample()
@@ -378,29 +493,60 @@ class PlantNode(Node):
         if self.on_sample is not None and not resend and self.on_sample(self.plant) is False:
             self.gated = True  # the in-process runner holds this sample back for now
             return
-        self._emit(resend)
+        self._emit_and_go_on(resend)
 
     def release_sample(self) -> None:
         """Publish the sample the ``on_sample`` hook held back (no-op if none)."""
         if self.gated:
             self.gated = False
             self._sent_wall = time.monotonic()
-            self._emit(resend=False)
+            self._emit_and_go_on(resend=False)
 
-    def _emit(self, resend: bool) -> None:
-        stamp = self._stamp_ns()
-        if self._clock_pub is not None and not resend:
+    def _emit_and_go_on(self, resend: bool) -> None:
+        if self._emit(resend) or resend or self.mode != "lockstep" or self.finished:
+            self._lost_in_a_row = 0
+            return
+        # Lockstep and the sample was lost on its way: nobody can answer it. The amplifiers
+        # hold the last commands for this period (as in real time) and the next sample follows.
+        self._lost_in_a_row += 1
+        if self._lost_in_a_row >= LOST_BURST:  # yield to the executor; _supervise goes on
+            self._lost_in_a_row = 0
+            self._lost_pending = True
+            return
+        self._skip_lost_sample()
+
+    def _skip_lost_sample(self) -> None:
+        self._advance(*self._held)
+        if not self.finished:
+            self._publish_sample()
+
+    def _emit(self, resend: bool) -> bool:
+        """Publish the present sample; False if its feedback was lost on the way."""
+        offset = self._stamp_ns() - self.plant.stamp_ns
+        stamp = offset + self.plant.stamp_ns
+        if resend:  # the same message again
+            self._feedback_pub.publish(self._feedback_msg)
+            return True
+        if self._clock_pub is not None:
             ns_to_stamp(stamp, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)
-        fb = self.plant.feedback.to_msg(self._feedback_msg)
-        ns_to_stamp(stamp, fb.header.stamp)
-        if not resend:
-            truth = self.plant.ground_truth.to_msg(self._truth_msg)
-            ns_to_stamp(stamp, truth.header.stamp)
-            self._truth_pub.publish(truth)
-            if self.plant.step_index % self._diag_every == 0:
-                self._publish_diagnostics(stamp)
+        sample = self.faults.deliver(self.plant.feedback)
+        events = self.faults.drain_events() if self.faults.events else None
+        truth = self.plant.ground_truth.to_msg(self._truth_msg)
+        ns_to_stamp(stamp, truth.header.stamp)
+        self._truth_pub.publish(truth)
+        self.samples_published += 1
+        if events:
+            self._publish_fault_events(events, offset)
+        if self.plant.step_index % self._diag_every == 0:
+            self._publish_diagnostics(stamp)
+        if sample is None:
+            return False
+        fb = sample.to_msg(self._feedback_msg)
+        ns_to_stamp(offset + sample.stamp_ns, fb.header.stamp)
         self._feedback_pub.publish(fb)
+        self.feedback_published += 1
+        return True
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         arr = DiagnosticArray()
@@ -416,9 +562,25 @@ class PlantNode(Node):
                 "late_macro_commands": self.late_commands[1],
                 "watchdog_trips": self.watchdog_trips,
                 "watchdog_active": self._watchdog_active,
+                "samples_published": self.samples_published,
+                "feedback_published": self.feedback_published,
             },
         )
-        for report in [*plant_statuses(self.plant), timing]:
+        active = self.faults.active
+        faults = StatusReport(
+            "mm_plant: faults",
+            1 if active else 0,
+            ", ".join(f.kind for f in active) if active else "none active",
+            {
+                "scheduled": len(self.faults.faults),
+                "active": len(active),
+                "lost_feedback_samples": self.faults.lost_samples,
+                "delayed_feedback_samples": self.faults.delayed_samples,
+                "micro_motor_stuck": self.plant.locked_motors[0],
+                "macro_motor_stuck": self.plant.locked_motors[1],
+            },
+        )
+        for report in [*plant_statuses(self.plant), timing, faults]:
             arr.status.append(
                 DiagnosticStatus(
                     level=bytes([report.level]),

@@ -1,0 +1,184 @@
+"""What each injected fault did to a run, and how the stack answered it.
+
+    records = fault_records(plant_faults_messages)      # from plant/faults (start / end)
+    safety = safety_records(node, safety_messages)      # from ~/safety of each controller
+    responses = fault_responses(t, error, records, safety, period)
+
+For each fault: the window it acted in (start .. end; an instantaneous fault or a one-sample
+glitch: one period; a fault to the end of the run: to the last sample), the largest
+|phi - phi_d| during it (true link angle against the reference the tracking controller
+followed), the largest in the ``AFTER`` s that follow, the time from the end of the window
+until the error is back within ``band`` for good (``RECOVERY_HOLD`` s at least, or to the end of
+the run; 0 if it never left), and the supervisors' first trip in the window or the ``AFTER`` s
+that follow (mode, reason, delay after the start).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+AFTER = 1.0  # s after a fault's window in which its aftermath is looked at
+RECOVERY_HOLD = 0.2  # s the error must stay in the band to count as recovered
+ONE_SHOT = ("overcurrent_trip", "payload_drop", "encoder_glitch")
+
+
+@dataclass(frozen=True)
+class FaultRecord:
+    """One injected fault as ``plant/faults`` reported it."""
+
+    index: int
+    kind: str
+    start: float  # s, stamp of the first sample it concerned
+    end: float  # s, stamp of the first sample after it (inf: it lasted to the end)
+    parameters: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SafetyRecord:
+    """A supervisor verdict (a trip or a reset) of one controller node."""
+
+    node: str
+    t: float
+    mode: str
+    event: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class FaultResponse:
+    index: int
+    kind: str
+    parameters: dict[str, str]
+    start: float
+    end: float  # s, end of the window looked at
+    max_abs_error_during_deg: float
+    max_abs_error_after_deg: float
+    recovery_time: float | None  # s after ``end`` (None: not recovered by the end of the run)
+    supervisor_mode: str  # the first verdict after the start ("ok": none)
+    supervisor_delay: float | None  # s from the start to that verdict
+    supervisor_reason: str
+
+
+def _values(status: Any) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _stamp(msg: Any) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def fault_records(messages: Sequence[Any]) -> list[FaultRecord]:
+    """Pair the start and end events of ``plant/faults`` messages (DiagnosticArray)."""
+    starts: dict[int, tuple[float, str, dict[str, str]]] = {}
+    ends: dict[int, float] = {}
+    for msg in messages:
+        for st in msg.status:
+            v = _values(st)
+            index, at = int(v["index"]), float(v["at"])
+            if st.message == "start":
+                params = {k: x for k, x in v.items() if k not in ("event", "index", "at")}
+                starts[index] = (at, v.get("kind", "?"), params)
+            elif st.message == "end":
+                ends[index] = at
+    return [
+        FaultRecord(i, kind, at, ends.get(i, math.inf), params)
+        for i, (at, kind, params) in sorted(starts.items())
+    ]
+
+
+def safety_records(node: str, messages: Sequence[Any]) -> list[SafetyRecord]:
+    out = []
+    for msg in messages:
+        for st in msg.status:
+            v = _values(st)
+            out.append(
+                SafetyRecord(
+                    node, _stamp(msg), v.get("mode", "?"), v.get("event", "?"), st.message
+                )
+            )
+    return out
+
+
+def fault_responses(
+    t: np.ndarray,
+    error: np.ndarray,
+    faults: Sequence[FaultRecord],
+    safety: Sequence[SafetyRecord],
+    period: float,
+    band: float,
+) -> list[FaultResponse]:
+    """The response to each fault (see the module docstring); ``error`` and ``band`` in rad."""
+    out = []
+    last = float(t[-1]) if len(t) else 0.0
+    abs_err = np.abs(error)
+    trips = sorted((s for s in safety if s.event == "trip"), key=lambda s: s.t)
+    for f in faults:
+        end = f.end
+        if f.kind in ONE_SHOT and (f.kind != "encoder_glitch" or not math.isfinite(end)):
+            end = f.start + period
+        end = min(end, last)
+        during = (t >= f.start - 1e-12) & (t <= end + 1e-12)
+        after = (t > end) & (t <= end + AFTER)
+        verdict = next(
+            (s for s in trips if f.start - 1e-12 <= s.t <= end + AFTER), None
+        )  # a trip in the window or the second after it
+        out.append(
+            FaultResponse(
+                index=f.index,
+                kind=f.kind,
+                parameters=dict(f.parameters),
+                start=f.start,
+                end=end,
+                max_abs_error_during_deg=math.degrees(float(abs_err[during].max()))
+                if during.any()
+                else math.nan,
+                max_abs_error_after_deg=math.degrees(float(abs_err[after].max()))
+                if after.any()
+                else math.nan,
+                recovery_time=_recovery(t, abs_err, end, band),
+                supervisor_mode=verdict.mode if verdict else "ok",
+                supervisor_delay=verdict.t - f.start if verdict else None,
+                supervisor_reason=verdict.reason if verdict else "",
+            )
+        )
+    return out
+
+
+def _recovery(t: np.ndarray, abs_err: np.ndarray, end: float, band: float) -> float | None:
+    """Time after ``end`` from which |error| <= band for RECOVERY_HOLD s (or to the end)."""
+    idx = np.flatnonzero(t >= end - 1e-12)
+    if not len(idx):
+        return None
+    tt, inside = t[idx], abs_err[idx] <= band
+    outside = np.flatnonzero(~inside)
+    starts = np.flatnonzero(inside & np.r_[True, ~inside[:-1]])  # where a run inside begins
+    for k in starts:
+        later = outside[outside > k]
+        if not len(later) or tt[later[0]] - tt[k] >= RECOVERY_HOLD:
+            return float(tt[k] - end)
+    return None
+
+
+def format_fault_responses(responses: Sequence[FaultResponse]) -> list[str]:
+    if not responses:
+        return []
+    lines = ["Faults injected (max |phi - phi_d| during / in the 1 s after; recovery):"]
+    for r in responses:
+        params = ", ".join(f"{k}={v}" for k, v in r.parameters.items() if k not in ("kind",))
+        rec = "not recovered" if r.recovery_time is None else f"recovered {r.recovery_time:.3f} s"
+        sup = (
+            f"supervisor {r.supervisor_mode} after {r.supervisor_delay:.3f} s "
+            f"({r.supervisor_reason})"
+            if r.supervisor_delay is not None
+            else "supervisor: no trip"
+        )
+        lines.append(
+            f"  {r.index} {r.kind} [{r.start:.3f} .. {r.end:.3f} s] ({params}): "
+            f"{r.max_abs_error_during_deg:.3f} / {r.max_abs_error_after_deg:.3f} deg, {rec}, {sup}"
+        )
+    return lines
