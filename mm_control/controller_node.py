@@ -56,7 +56,7 @@ from mm_msgs_py.messages import (
     ns_to_stamp,
 )
 from mm_msgs_py.parameters import declare_config, read_config
-from mm_msgs_py.qos import LATCHED_QOS, STREAM_QOS, qos_for
+from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
 
@@ -98,9 +98,12 @@ class ControllerNode(Node):
         self._last_t = 0.0
         self._last_stamp: int | None = None
         self.answered = 0
+        self.states_published = 0
         self.ignored_repeats = 0
-        self._command_pub = self.create_publisher(Float64, command_topic, qos_for(command_topic))
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_QOS)
+        self._command_pub = self.create_publisher(
+            Float64, command_topic, publisher_qos_for(command_topic)
+        )
+        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_PUBLISHER_QOS)
         self._safety_pub = self.create_publisher(DiagnosticArray, SAFETY_TOPIC, LATCHED_QOS)
         self.create_service(Trigger, "~/reset_supervisor", self._on_reset_supervisor)
         self.create_subscription(
@@ -117,6 +120,13 @@ class ControllerNode(Node):
             qos_for(topics.MOTOR_FEEDBACK),
             raw=True,
         )
+
+    def published_counts(self) -> dict[str, int]:
+        """Commands and states this node published, by resolved topic."""
+        return {
+            self._command_pub.topic_name: self.answered,
+            self._state_pub.topic_name: self.states_published,
+        }
 
     def follow_trajectory(self, apply: Callable[[CubicPlan], None]) -> None:
         """Hand each plan of the latched ``trajectory`` to ``apply`` at the first sample at
@@ -290,6 +300,7 @@ class ControllerNode(Node):
                 state.name = list(names)
             state.position = [float(v) for v in values]
             self._state_pub.publish(state)
+            self.states_published += 1
         # The command goes last: it lets the plant step, so everything this node says about
         # sample k (state, estimate) is out before sample k + 1 can exist.
         self._command.data = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)

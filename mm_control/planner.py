@@ -272,6 +272,8 @@ def plan_cubic(
         given[-1] = 0.0
     velocities = _via_velocities(times, positions, given)
     plan = CubicPlan.from_points(times, positions, velocities)
+    # a plan that starts outside the range (the arm recovering from a stop) may not go further
+    lo, hi = min(lo, start_position), max(hi, start_position)
     for t, pos in plan.segment_extrema():
         if not lo - 1e-9 <= pos <= hi + 1e-9:
             raise PlanningError(

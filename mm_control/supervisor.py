@@ -19,7 +19,8 @@ Rules, checked in this order on the plausible samples (see ``ControllerNode``):
    far above the back-EMF noise averaged over 0.1 s, about 0.3 rad/s). Without its encoder
    neither axis can hold, so both are zeroed.
 2. out of range  -> STOPPING. The measured link angle is outside the operating range
-   30..150 deg by more than ``range_margin``.
+   30..150 deg by more than ``range_margin`` (after a reset with the link outside, this rule
+   waits until the link is back inside the range, so a goal can bring it back).
 3. tracking error -> STOPPING. |phi - phi_d| > ``max_tracking_error``.
 4. failed stop   -> ZEROED. In STOPPING, the error from the hold angle stays above
    ``max_tracking_error`` for ``stop_timeout`` (the micro cannot hold: its amplifier is off,
@@ -110,6 +111,7 @@ class SafetySupervisor:
         self._watch = (_CountWatch(), _CountWatch())
         self._stop_off_since: float | None = None
         self._last_phi = math.nan
+        self._range_armed = True
 
     def update(
         self,
@@ -153,7 +155,9 @@ class SafetySupervisor:
                 )
             return self._verdict(False)
         low, high = OPERATING_RANGE
-        if not low - c.range_margin <= phi <= high + c.range_margin:
+        if not self._range_armed and low <= phi <= high:
+            self._range_armed = True
+        if self._range_armed and not low - c.range_margin <= phi <= high + c.range_margin:
             return self._trip(
                 STOPPING,
                 t,
@@ -176,6 +180,9 @@ class SafetySupervisor:
         changed = self.mode != OK
         self.mode, self.reason = OK, ""
         self.hold_angle = self._last_phi
+        low, high = OPERATING_RANGE
+        margin = self.config.range_margin
+        self._range_armed = low - margin <= self._last_phi <= high + margin
         self._stop_off_since = None
         self._watch = (_CountWatch(), _CountWatch())
         return self._verdict(changed)

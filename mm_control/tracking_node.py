@@ -18,7 +18,7 @@ from mm_control.controller_node import ControllerNode
 from mm_control.measurement import Measurement
 from mm_msgs_py import topics
 from mm_msgs_py.node_runtime import run_node
-from mm_msgs_py.qos import qos_for
+from mm_msgs_py.qos import publisher_qos_for
 
 
 class TrackingNode(ControllerNode):
@@ -26,7 +26,7 @@ class TrackingNode(ControllerNode):
         super().__init__("mm_tracking_controller", topics.MICRO_VOLTAGE_COMMAND, **kwargs)
         self.law = self.pair.micro
         self._mass_pub = self.create_publisher(
-            Float64, topics.MASS_ESTIMATE, qos_for(topics.MASS_ESTIMATE)
+            Float64, topics.MASS_ESTIMATE, publisher_qos_for(topics.MASS_ESTIMATE)
         )
         self._mass = Float64()
         self.follow_trajectory(self.law.set_plan)

@@ -3,11 +3,14 @@
 A node's ``main`` is one line: ``return run_node(PlantNode, args)``. A configuration error
 (``ParameterError``) is reported in one line and exits with code 2; SIGINT/SIGTERM end the spin
 and exit with 0 (an exception a callback raises while the signal shuts the context down counts as
-part of that); any other exception propagates (non-zero exit).
+part of that); any other exception propagates (non-zero exit). On the way out a node with
+``published_counts()`` prints ``[mm_arm] published {"topic": count, ...}`` (JSON) to stderr,
+and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_cleanup``).
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -27,8 +30,11 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
+
     rclpy.init(args=list(args) if args is not None else None)
     node = None
+    segments: set = set()
     code = EXIT_OK
     try:
         node = node_factory()
@@ -51,7 +57,12 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
             raise
         code = EXIT_OK
     finally:
+        segments = mapped_segments()  # before shutdown unmaps them
         if node is not None:
+            counts = getattr(node, "published_counts", None)
+            if callable(counts):  # for soak tests: what this node sent, to compare with a bag
+                print(f"[mm_arm] published {json.dumps(counts())}", file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
+        orphaned_segments_removed(segments)
     return code

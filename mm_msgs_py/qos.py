@@ -60,6 +60,29 @@ TOPIC_QOS: dict[str, QoSProfile] = {
 }
 
 
+# A publisher of a per-sample stream keeps 1 s at 1 kHz: a reliable writer drops a sample from
+# its history when the history is full even if a reader (a starved recorder) has not taken it
+# yet, so the writer's depth, not the reader's, decides whether a loaded machine loses data.
+# Readers keep STREAM_QOS (100): a starved controller should not work through seconds of
+# stale samples. Depth does not take part in QoS matching.
+STREAM_PUBLISHER_QOS = _reliable(1000)
+PER_SAMPLE_TOPICS = {
+    topics.CLOCK,
+    topics.MOTOR_FEEDBACK,
+    topics.GROUND_TRUTH,
+    topics.MICRO_VOLTAGE_COMMAND,
+    topics.MACRO_VOLTAGE_COMMAND,
+    topics.MASS_ESTIMATE,
+    topics.TRACKING_STATE,
+    topics.BALANCING_STATE,
+}
+
+
+def publisher_qos_for(topic: str) -> QoSProfile:
+    """The QoS a publisher of one of the graph's topics offers (deeper for per-sample ones)."""
+    return STREAM_PUBLISHER_QOS if topic in PER_SAMPLE_TOPICS else qos_for(topic)
+
+
 def qos_for(topic: str) -> QoSProfile:
     """The QoS profile of one of the graph's topics."""
     try:

@@ -40,7 +40,7 @@ from std_srvs.srv import Trigger
 from mm_msgs_py import topics
 from mm_msgs_py.messages import ns_to_stamp
 from mm_msgs_py.node_runtime import PeerTimeoutError, run_node
-from mm_msgs_py.qos import qos_for
+from mm_msgs_py.qos import publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.diagnostics import StatusReport, plant_statuses
@@ -159,10 +159,10 @@ class PlantNode(Node):
         self.gated = False
 
         self._feedback_pub = self.create_publisher(
-            JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+            JointState, topics.MOTOR_FEEDBACK, publisher_qos_for(topics.MOTOR_FEEDBACK)
         )
         self._truth_pub = self.create_publisher(
-            JointState, topics.GROUND_TRUTH, qos_for(topics.GROUND_TRUTH)
+            JointState, topics.GROUND_TRUTH, publisher_qos_for(topics.GROUND_TRUTH)
         )
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS)
@@ -172,7 +172,7 @@ class PlantNode(Node):
         )
         self.create_service(Trigger, "~/reset_amplifier", self._on_reset_amplifier)
         self._clock_pub = (
-            self.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK))
+            self.create_publisher(Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK))
             if self.mode == "lockstep"
             else None
         )
@@ -251,6 +251,16 @@ class PlantNode(Node):
         for fault in faults:
             self._schedule_now(fault)
         return SetParametersResult(successful=True)
+
+    def published_counts(self) -> dict[str, int]:
+        """Messages this node published, by resolved topic (compare with a recording)."""
+        counts = {
+            self._truth_pub.topic_name: self.samples_published,
+            self._feedback_pub.topic_name: self.feedback_published + self.resends,
+        }
+        if self._clock_pub is not None:
+            counts[self._clock_pub.topic_name] = self.samples_published
+        return counts
 
     # --- faults ----------------------------------------------------------------------------
     def _parse_injection(self, text: str) -> Any:

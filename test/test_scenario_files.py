@@ -49,7 +49,12 @@ BASE = "duration: 5.0\nplant: {payload_mass: 2.0}\n"
         (BASE + "events:\n  - {t: 9.0, payload: 1.0}\n", "events[0].t = 9.0 is outside"),
         (BASE + "events:\n  - {t: 2.0, payload: 1.0}\n  - {t: 1.0, payload: 2.0}\n", "before"),
         (BASE + "events:\n  - {t: 1.0, payload: 9.0}\n", "payload = 9.0 is outside"),
-        (BASE + "events:\n  - {t: 1.0, jump: 1}\n", "needs 'payload', 'goal_deg' or 'points'"),
+        (BASE + "events:\n  - {t: 1.0, jump: 1}\n", "'fault' or 'reset'"),
+        (BASE + "events:\n  - {t: 1.0, fault: encoder_glitch}\n", "non-zero count jump"),
+        (BASE + "events:\n  - {t: 1.0, fault: melt}\n", "'melt' is not one of"),
+        (BASE + "events:\n  - {t: 1.0, fault: stuck_motor, speed: 2}\n", "['speed']"),
+        (BASE + "events:\n  - {t: 1.0, reset: everything}\n", "reset = 'everything'"),
+        ("duration: 5.0\nplant: {faults: '[]'}\n", "unknown key(s) ['faults']"),
         (
             "duration: 5.0\nplant: {payload_mass: 2.0, stiffness: 3}\n",
             "unknown key(s) ['stiffness']",
@@ -65,6 +70,27 @@ BASE = "duration: 5.0\nplant: {payload_mass: 2.0}\n"
     ],
 )
 def test_bad_scenarios_are_rejected_naming_the_problem(tmp_path, text, fragment):
+    """Bad files fail at load, before anything starts."""
     with pytest.raises(ScenarioError) as err:
         load_scenario(write(tmp_path, text))
     assert fragment in str(err.value)
+
+
+def test_fault_events_become_the_plants_faults_parameter(tmp_path):
+    from mm_sim.faults import parse_faults
+
+    spec = load_scenario(
+        write(
+            tmp_path,
+            BASE + "events:\n  - {t: 1.0, fault: feedback_loss, probability: 0.2, duration: 1}\n"
+            "  - {t: 2.0, reset: all}\n",
+        )
+    )
+    (fault,) = parse_faults(spec.plant_overrides["faults"])
+    assert (fault.kind, fault.start, fault.duration, fault.probability) == (
+        "feedback_loss",
+        1.0,
+        1.0,
+        0.2,
+    )
+    assert spec.scenario.resets == ((2.0, "all"),)

@@ -24,8 +24,8 @@ events:
   - {t: 8.3, fault: encoder_dropout, motor: micro, duration: 0.3}      # supervisor: zero
   - {t: 9.5, reset: supervisor}
   - {t: 10.0, goal_deg: 70, duration: 1.0}
-  - {t: 11.5, fault: overcurrent_trip, motor: micro}
-  - {t: 13.0, reset: all}
+  - {t: 10.3, fault: overcurrent_trip, motor: micro}                  # mid-move: stop
+  - {t: 12.5, reset: all}
   - {t: 13.5, goal_deg: 100, duration: 1.0}
 record:
   enabled: true

@@ -1,0 +1,274 @@
+"""Real time, separate processes: a tracking controller that crashes and is restarted rejoins the
+running graph and takes over.
+
+The graph (plant in real time at 2 ms, planner, tracking and balancing controllers, each its own
+process) brings the link to 60 deg. Then the tracking process is killed (SIGKILL: no clean-up,
+as in a crash): the plant's watchdog zeroes both amplifiers. A new tracking process started with
+the same arguments joins the graph that never stopped: it gets the latched plan, its commands
+clear the watchdog (the crash is the one trip), it holds 60 deg, and it tracks the next goal
+(100 deg) as the first process did. Every process still alive then ends with 0 on SIGINT.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.messages import (  # noqa: E402
+    GoalPoint,
+    GroundTruth,
+    goal_msg,
+    joint_state_from_cdr,
+)
+from mm_msgs_py.qos import qos_for  # noqa: E402
+from mm_sim.params import PlantParams  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("ros")
+
+TOLERANCE = math.radians(0.5)  # how close the link must come to a goal, and stay
+# With both amplifiers off the nut is back-driven, the spring balance is lost and the link
+# falls: with 2 kg it falls ~40 deg in the seconds a restart takes, and the restarted
+# controller's supervisor (5 deg tracking error) rightly stops the arm. Near 0.4 kg the
+# balanced link is about neutral at 60 deg (mm_sim: < 2 deg in 12 s), so the restarted
+# controller meets a link near its plan, which is the case this test is about.
+PAYLOAD = 0.4  # kg
+MAX_DRIFT = math.radians(5.0)  # the supervisors' max_tracking_error
+MOVE_TIME = 1.0  # s, each goal's time_from_start
+HOLD_TIME = 1.0  # s
+SETTLE_TIME = 1.0  # s after start-up, before the first goal
+
+
+class Watcher(Node):
+    """Plant diagnostics and plans (on the executor), ground truth (taken in batches); goals."""
+
+    def __init__(self, namespace: str) -> None:
+        super().__init__("watcher", namespace=namespace)
+        self.truth: GroundTruth | None = None  # the newest sample
+        self.timing: dict[str, str] = {}
+        self.plan_targets: list[float] = []  # the last angle of each plan published [rad]
+        self.micro_commands_seen: set[float] = set()  # micro V commanded (newest samples)
+        self.max_error = 0.0  # largest |link angle - target| since watch_error() [rad]
+        self._target: float | None = None
+        self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
+        self.create_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, qos_for(topics.DIAGNOSTICS)
+        )
+        self.create_subscription(
+            JointTrajectory, topics.TRAJECTORY, self._on_plan, qos_for(topics.TRAJECTORY)
+        )
+        # 500 Hz: kept off the executor (an executor callback per sample would take CPU the
+        # real-time processes need); pump() takes what waits, every spin (<= 10 ms, depth 100).
+        self._tap = Node("watcher_truth", namespace=namespace)
+        self._truth_sub = self._tap.create_subscription(
+            JointState, topics.GROUND_TRUTH, lambda _: None, qos_for(topics.GROUND_TRUTH), raw=True
+        )
+
+    def pump(self) -> None:
+        handle, newest = self._truth_sub.handle, None
+        with handle:
+            while (taken := handle.take_message(JointState, True)) is not None:
+                newest = taken[0]
+                if self._target is not None:
+                    link = joint_state_from_cdr(newest)[2][0]
+                    self.max_error = max(self.max_error, abs(link - self._target))
+        if newest is not None:
+            self.truth = GroundTruth.from_msg(deserialize_message(newest, JointState))
+            self.micro_commands_seen.add(self.truth.micro_voltage_command)
+
+    def close(self) -> None:
+        self._tap.destroy_node()
+        self.destroy_node()
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == "mm_plant: timing":
+                self.timing = {kv.key: kv.value for kv in status.values}
+
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        self.plan_targets.append(msg.points[-1].positions[0])
+
+    def send_goal(self, angle: float, duration: float) -> None:
+        """A goal as a user sends it: header.stamp zero = start on receipt."""
+        self.goals.publish(goal_msg([GoalPoint(angle, duration, None)]))
+
+    def watch_error(self, target: float) -> None:
+        self._target, self.max_error = target, 0.0
+
+    def link_error(self, target: float) -> float:
+        return abs(self.truth.link_angle - target) if self.truth is not None else math.inf
+
+    def watchdog(self) -> str | None:
+        return self.timing.get("watchdog_active")
+
+
+def _start(module: str, ns: list[str], log: Path, *params: str) -> subprocess.Popen:
+    args = [a for p in params for a in ("-p", p)]
+    with log.open("ab") as err:  # the child has its own descriptor
+        return subprocess.Popen(
+            [sys.executable, "-m", module, *ns, *args],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env=dict(os.environ),
+        )
+
+
+def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace, tmp_path):
+    ns = ["--ros-args", "-r", f"__ns:={namespace}"]
+    logs = {name: tmp_path / f"{name}.log" for name in ("tracking", "balancing", "planner")}
+    logs["plant"] = tmp_path / "plant.log"
+    period = "control_period:=0.002"
+    link = PlantParams().link
+    balanced_nut = (  # the spring balances the payload, as the balancing controller keeps it
+        PAYLOAD * link.gravity * link.link_length / (link.spring_stiffness * link.spring_radius)
+    )
+    procs = {
+        "tracking": _start("mm_control.tracking_node", ns, logs["tracking"], period),
+        "balancing": _start("mm_control.balancing_node", ns, logs["balancing"], period),
+        "planner": _start("mm_control.planner_node", ns, logs["planner"]),
+        "plant": _start(
+            "mm_sim.plant_node",
+            ns,
+            logs["plant"],
+            "mode:=realtime",
+            period,
+            "watchdog_timeout:=0.1",
+            f"payload_mass:={PAYLOAD}",
+            f"initial_link_angle:={math.pi / 2}",
+            f"initial_nut_position:={balanced_nut}",
+        ),
+    }
+    watcher = Watcher(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(watcher)
+
+    def wait(predicate, timeout: float) -> bool:
+        return spin_until(ex, lambda: watcher.pump() or predicate(), timeout)
+
+    def why() -> str:  # for a failure: a machine too busy for 2 ms shows here
+        return f"plant timing {watcher.timing} (node logs in {tmp_path})"
+
+    def move_and_hold(target: float, within: float) -> str:
+        """Send a goal; the link is within TOLERANCE of it once the plan has ended, at most
+        ``within`` s after sending, and stays there for HOLD_TIME."""
+        plans = len(watcher.plan_targets)
+        sent = time.monotonic()
+        watcher.send_goal(target, MOVE_TIME)
+        assert wait(lambda: len(watcher.plan_targets) > plans, within), why()
+        assert watcher.plan_targets[-1] == pytest.approx(target)  # the planner took the goal
+        assert wait(
+            lambda: (
+                time.monotonic() - sent >= MOVE_TIME and watcher.link_error(target) < TOLERANCE
+            ),
+            sent + within - time.monotonic(),
+        ), f"link at {math.degrees(watcher.truth.link_angle):.2f} deg; {why()}"
+        reached = time.monotonic() - sent
+        watcher.watch_error(target)
+        wait(lambda: False, HOLD_TIME)
+        worst = math.degrees(watcher.max_error)
+        assert watcher.max_error < TOLERANCE, f"off by up to {worst:.3f} deg; {why()}"
+        return (
+            f"reached {reached:.2f} s after the goal, then off by <= {worst:.3f} deg for "
+            f"{HOLD_TIME} s, finally {math.degrees(watcher.link_error(target)):.3f} deg"
+        )
+
+    try:
+        # 1. The graph runs: commands keep the watchdog clear, the planner holds (its first plan).
+        assert wait(
+            lambda: (
+                watcher.watchdog() == "False"
+                and watcher.truth is not None
+                and watcher.plan_targets
+                and watcher.goals.get_subscription_count() > 0
+            ),
+            60.0,
+        ), why()
+        wait(lambda: False, SETTLE_TIME)  # the mass estimate settles
+
+        # 2. The first tracking process brings the link to 60 deg and holds it there.
+        hold_60 = move_and_hold(math.radians(60.0), 15.0)
+
+        # 3. The tracking process crashes: the watchdog zeroes both amplifiers.
+        trips_before = int(watcher.timing["watchdog_trips"])  # a start-up trip can happen
+        angle_at_kill = watcher.truth.link_angle
+        procs["tracking"].send_signal(signal.SIGKILL)
+        assert procs["tracking"].wait(timeout=10.0) == -signal.SIGKILL
+        assert wait(lambda: watcher.watchdog() == "True", 10.0), why()
+        wait(lambda: False, 0.3)
+        truth = watcher.truth
+        assert truth.micro_voltage_applied == 0.0 and truth.macro_voltage_applied == 0.0
+        held_command = truth.micro_voltage_command  # the dead process's last command, held
+
+        # 4. A new tracking process with the same arguments rejoins the running graph: its
+        # commands clear the watchdog (the crash was the one trip) and drive the micro again.
+        restarted = time.monotonic()
+        procs["tracking (restarted)"] = _start(
+            "mm_control.tracking_node", ns, logs["tracking"], period
+        )
+        assert wait(lambda: watcher.watchdog() == "False", 20.0), why()
+        cleared_after = time.monotonic() - restarted
+        drift = watcher.truth.link_angle - angle_at_kill
+        assert abs(drift) < MAX_DRIFT, f"drifted {math.degrees(drift):.2f} deg; {why()}"
+        assert int(watcher.timing["watchdog_trips"]) == trips_before + 1, why()
+        watcher.micro_commands_seen.clear()
+        assert wait(
+            lambda: (
+                len(watcher.micro_commands_seen - {held_command}) >= 10
+                and watcher.truth.micro_voltage_applied != 0.0
+            ),
+            10.0,
+        ), why()
+        # It holds the link where the latched plan (sent before the crash) says; its estimator
+        # starts again from its initial mass, so the balance moves a little: a transient.
+        watcher.watch_error(math.radians(60.0))
+        wait(lambda: False, HOLD_TIME)
+        restart_error = math.degrees(watcher.max_error)
+        assert watcher.max_error < MAX_DRIFT, f"off by {restart_error:.3f} deg; {why()}"
+
+        # 5. It has taken over: it brings the link to the next goal and holds it.
+        hold_100 = move_and_hold(math.radians(100.0), 5.0)
+        assert watcher.watchdog() == "False"
+        assert int(watcher.timing["watchdog_trips"]) == trips_before + 1, why()
+        print(
+            f"\n60 deg: {hold_60}\nwatchdog cleared {cleared_after:.2f} s after the restart "
+            f"(drift while dead {math.degrees(drift):+.2f} deg), then off 60 deg by <= "
+            f"{restart_error:.3f} deg for {HOLD_TIME} s\n100 deg: {hold_100}\n{why()}"
+        )
+    finally:
+        alive = {name: p for name, p in procs.items() if p.poll() is None}
+        for proc in alive.values():
+            proc.send_signal(signal.SIGINT)
+        codes = {name: p.returncode for name, p in procs.items() if name not in alive}
+        for name, proc in alive.items():
+            try:
+                codes[name] = proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                codes[name] = proc.wait()
+        ex.remove_node(watcher)
+        watcher.close()
+        ex.shutdown()
+    assert codes == {
+        "tracking": -signal.SIGKILL,
+        "balancing": 0,
+        "planner": 0,
+        "plant": 0,
+        "tracking (restarted)": 0,
+    }, f"node logs in {tmp_path}"

@@ -1,0 +1,271 @@
+"""Faults on the real ROS graph (lockstep, in-process): each injected fault, the supervisor's
+answer, the reset services, run-time injection by parameter, and the analysis of a recorded
+run with every fault."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from mm_control.graph import LockstepGraph  # noqa: E402
+from mm_control.scenario_file import load_scenario  # noqa: E402
+from mm_control.supervisor import OK, STOPPING, ZEROED  # noqa: E402
+from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.qos import qos_for  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("ros")
+DEG = math.pi / 180.0
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Listener(Node):
+    """Collects plant/faults and the tracking supervisor's verdicts."""
+
+    def __init__(self, namespace: str) -> None:
+        super().__init__("fault_listener", namespace=namespace)
+        self.faults: list[tuple[str, str, float]] = []
+        self.safety: list[dict[str, str]] = []
+        self.create_subscription(
+            DiagnosticArray, topics.FAULTS, self._on_faults, qos_for(topics.FAULTS)
+        )
+        self.create_subscription(
+            DiagnosticArray,
+            topics.TRACKING_SAFETY,
+            self._on_safety,
+            qos_for(topics.TRACKING_SAFETY),
+        )
+
+    def _on_faults(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            v = {kv.key: kv.value for kv in st.values}
+            self.faults.append((v["kind"], st.message, float(v["at"])))
+
+    def _on_safety(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            self.safety.append({"reason": st.message, **{kv.key: kv.value for kv in st.values}})
+
+
+def graph_for(tmp_path: Path, namespace: str, events: str, duration: float = 2.5):
+    text = textwrap.dedent(
+        f"""
+        name: fault_case
+        duration: {duration}
+        plant: {{payload_mass: 2.0, initial_link_angle_deg: 90, initial_nut_position: balance}}
+        events:
+        """
+    ) + textwrap.indent(textwrap.dedent(events), "  ")
+    path = tmp_path / "case.yaml"
+    path.write_text(text)
+    spec = load_scenario(path)
+    listener = Listener(namespace)
+    graph = LockstepGraph(
+        spec.scenario,
+        params_file=str(spec.controller_config),
+        namespace=namespace,
+        plant_overrides=spec.plant_overrides,
+        extra_nodes=[listener],
+    )
+    return graph, listener
+
+
+def run_to_end(graph: LockstepGraph):
+    try:
+        return graph.run(timeout=300.0)
+    finally:
+        graph.shutdown()
+
+
+def test_a_stuck_micro_motor_mid_move_brings_a_controlled_stop_that_holds(tmp_path, namespace):
+    graph, listener = graph_for(
+        tmp_path,
+        namespace,
+        """
+        - {t: 0.0, goal_deg: 60, duration: 1.0}
+        - {t: 0.4, fault: stuck_motor, motor: micro, duration: 0.3}
+        """,
+    )
+    tracking, balancing, plant = graph.tracking, graph.balancing, graph.plant
+    r = run_to_end(graph)
+    assert tracking.supervisor.mode == STOPPING == balancing.supervisor.mode
+    assert "tracking error" in tracking.supervisor.reason
+    trip = listener.safety[0]
+    t_trip = float(tracking.supervisor.reason.split("s:")[0].removeprefix("t="))
+    assert 0.4 < t_trip < 0.7  # while the rotor is stuck
+    hold = float(trip["hold_angle_deg"]) * DEG
+    after = r.t > 0.9  # the rotor is free again from 0.7 s: the micro holds the stop angle
+    assert np.max(np.abs(r.phi[after] - hold)) < 0.5 * DEG
+    assert np.max(np.abs(r.phi_d[after] - hold)) < 1e-9  # the reference is the hold
+    assert [k for k, e, _ in listener.faults] == ["stuck_motor", "stuck_motor"]
+    assert not plant.plant.locked_motors[0]
+
+
+def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):
+    graph, _ = graph_for(
+        tmp_path,
+        namespace,
+        """
+        - {t: 0.0, goal_deg: 60, duration: 1.0}
+        - {t: 0.3, fault: encoder_dropout, motor: micro, duration: 0.5}
+        """,
+        duration=1.5,
+    )
+    tracking = graph.tracking
+    r = run_to_end(graph)
+    assert tracking.supervisor.mode == ZEROED == graph.balancing.supervisor.mode
+    assert "micro encoder dead" in tracking.supervisor.reason
+    t_trip = float(tracking.supervisor.reason.split("s:")[0].removeprefix("t="))
+    assert 0.39 <= t_trip <= 0.45  # the 0.1 s window after the count froze
+    later = r.t > t_trip + 0.002
+    assert np.all(r.voltages[later] == 0.0)  # micro and macro commands are 0 V
+
+
+def test_an_amplifier_trip_holds_until_the_reset_service_is_called(tmp_path, namespace, executor):
+    graph, _ = graph_for(
+        tmp_path,
+        namespace,
+        """
+        - {t: 0.1, fault: overcurrent_trip, motor: micro}
+        """,
+        duration=1.5,
+    )
+    plant = graph.plant
+    client_node = Node("reset_client", namespace=namespace)
+    client = client_node.create_client(Trigger, "mm_plant/reset_amplifier")
+    graph.executor.add_node(client_node)
+    try:
+        while plant.plant.time < 0.5:
+            graph.spin_once(0.1)
+        assert plant.plant.micro_amplifier.status.tripped
+        assert plant.plant.ground_truth.micro_voltage_applied == 0.0
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            graph.spin_once(0.1)
+        assert future.result().success
+        assert "micro amplifier reset" in future.result().message
+        t_reset = plant.plant.time
+        while plant.plant.time < t_reset + 0.05:
+            graph.spin_once(0.1)
+        assert not plant.plant.micro_amplifier.status.tripped
+        g = plant.plant.ground_truth
+        assert g.micro_voltage_applied == g.micro_voltage_command  # the bridge drives again
+        assert plant.plant.micro_amplifier.status.trips == 1
+    finally:
+        graph.executor.remove_node(client_node)
+        client_node.destroy_node()
+        graph.shutdown()
+
+
+def test_inject_fault_by_parameter_validates_and_a_rejection_changes_nothing(tmp_path, namespace):
+    graph, listener = graph_for(tmp_path, namespace, "[]\n", duration=0.6)
+    plant = graph.plant
+    bad = plant.set_parameters([Parameter("inject_fault", value="{kind: encoder_glitch}")])[0]
+    assert not bad.successful and "non-zero count jump" in bad.reason
+    bad = plant.set_parameters([Parameter("inject_fault", value="{kind: warp, motor: micro}")])
+    assert not bad[0].successful and "warp" in bad[0].reason
+    assert plant.faults.faults == []
+    ok = plant.set_parameters(
+        [Parameter("inject_fault", value="{kind: feedback_loss, probability: 0.3, duration: 0.3}")]
+    )[0]
+    assert ok.successful
+    run_to_end(graph)
+    lost = plant.faults.lost_samples
+    assert 60 <= lost <= 120  # 0.3 of 300 samples
+    assert plant.feedback_published + lost == plant.samples_published
+    # every delivered sample was answered (but the final one, after the end), and the lost
+    # ones were stepped through with the commands held
+    assert graph.tracking.answered == plant.feedback_published - 1
+    assert [e for _, e, _ in listener.faults] == ["start", "end"]
+
+
+def test_feedback_latency_in_lockstep_delays_the_answers_and_the_run_goes_on(tmp_path, namespace):
+    graph, _ = graph_for(
+        tmp_path,
+        namespace,
+        """
+        - {t: 0.0, goal_deg: 80, duration: 0.8}
+        - {t: 0.2, fault: feedback_latency, samples: 4, duration: 0.5}
+        """,
+        duration=1.2,
+    )
+    plant = graph.plant
+    r = run_to_end(graph)
+    assert plant.faults.delayed_samples == 500
+    assert plant.samples_published - plant.feedback_published == 4  # the first 4 of the fault
+    assert np.max(np.abs(r.phi - r.phi_d)) < 1.0 * DEG  # 4 ms late feedback: still tracking
+    assert graph.tracking.supervisor.mode == OK
+
+
+def test_mm_arm_run_reports_every_fault_and_the_response(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mm_control.cli",
+            "run",
+            str(ROOT / "config" / "scenarios" / "faults_demo.yaml"),
+            "-o",
+            str(out),
+            "--no-plots",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Faults injected" in proc.stdout
+    report = json.loads((out / "report.json").read_text())
+    faults = {f["kind"]: f for f in report["faults"]}
+    assert set(faults) == {
+        "encoder_glitch",
+        "back_emf_noise",
+        "feedback_loss",
+        "payload_drop",
+        "stuck_motor",
+        "encoder_dropout",
+        "overcurrent_trip",
+    }
+    assert faults["stuck_motor"]["supervisor_mode"] == "stopping"
+    assert faults["encoder_dropout"]["supervisor_mode"] == "zeroed"
+    for kind in ("encoder_glitch", "back_emf_noise", "feedback_loss", "payload_drop"):
+        assert faults[kind]["supervisor_mode"] == "ok"  # absorbed by the controllers
+        assert faults[kind]["max_abs_error_during_deg"] < 0.5
+        assert faults[kind]["recovery_time"] is not None
+    assert faults["encoder_glitch"]["max_abs_error_during_deg"] < 0.1
+    modes = [(s["node"], s["event"], s["mode"]) for s in report["safety"]]
+    assert faults["overcurrent_trip"]["supervisor_mode"] == "stopping"  # mid-move
+    # ... and with the micro amplifier off the stop cannot hold: both zeroed 0.5 s later
+    assert any("controlled stop failed" in s["reason"] for s in report["safety"])
+    assert modes.count(("mm_tracking_controller", "reset", "ok")) == 3
+    assert report["diagnostics"]["mm_plant: micro amplifier"]["trips"] == "1"
+    assert report["diagnostics"]["mm_plant: micro amplifier"]["tripped"] == "False"
+
+
+def test_a_goal_is_refused_while_the_supervisor_holds_the_arm(tmp_path, namespace):
+    graph, _ = graph_for(
+        tmp_path,
+        namespace,
+        """
+        - {t: 0.0, goal_deg: 60, duration: 1.0}
+        - {t: 0.3, fault: stuck_motor, motor: micro, duration: 0.2}
+        - {t: 1.2, goal_deg: 100, duration: 1.0}
+        """,
+        duration=1.5,
+    )
+    planner = graph.planner
+    run_to_end(graph)
+    assert any("supervisor stopped the arm" in reason for reason in planner.rejected)
