@@ -11,6 +11,7 @@ and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_clean
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -26,12 +27,22 @@ class PeerTimeoutError(RuntimeError):
     """A peer the node depends on stopped answering (the message names the topic)."""
 
 
+def _let_rclpy_shut_down(signum: int, frame: Any) -> None:
+    """The Python-level handler behind rclpy's: nothing to do (rclpy shuts down)."""
+
+
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
+    # rclpy's signal handler shuts the context down and then calls the handler it replaced;
+    # Python's default one would raise KeyboardInterrupt at any bytecode of a running callback
+    # (between a publish and its count, say). A no-op there lets the callback finish and the
+    # spin loop below end on the shut-down context instead.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _let_rclpy_shut_down)
     rclpy.init(args=list(args) if args is not None else None)
     node = None
     segments: set = set()

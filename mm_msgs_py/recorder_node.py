@@ -13,7 +13,7 @@ typestore (a type it does not know is skipped with a warning).
 
 How. Subscriptions are ``raw=True``: the CDR bytes are stored exactly as received. Their QoS is
 the contract's (``mm_msgs_py.qos.qos_for``: reliable everywhere, ``trajectory`` transient local)
-with the history depth raised to ``queue_depth`` (default 1000 = 1 s of a 1 kHz topic); a topic
+with the history depth raised to ``queue_depth`` (default 5000 = 5 s of a 1 kHz topic); a topic
 outside the contract gets reliable / transient local only when all its publishers offer it.
 The subscriptions sit in a callback group the standard executors never wait on: a wall-clock
 timer (``poll_period``, 10 ms) takes everything waiting, so recording costs no executor
@@ -70,7 +70,7 @@ from mm_msgs_py.recorder import (
 )
 from mm_msgs_py.validation import ParameterError
 
-DEFAULT_QUEUE_DEPTH = 1000
+DEFAULT_QUEUE_DEPTH = 5000
 DEFAULT_POLL_PERIOD = 0.01  # s wall
 DEFAULT_RESULTS_DIR = "results"
 _CLOCK_LE = struct.Struct("<iI")
