@@ -9,6 +9,7 @@ import math
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -269,3 +270,68 @@ def test_a_goal_is_refused_while_the_supervisor_holds_the_arm(tmp_path, namespac
     planner = graph.planner
     run_to_end(graph)
     assert any("supervisor stopped the arm" in reason for reason in planner.rejected)
+
+
+def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace):
+    """Real time (in-process, 2 ms): during a 5-sample latency each feedback sample goes out
+    with the ground truth of the sample 5 periods later; the controllers go on answering."""
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from mm_control.balancing_node import BalancingNode
+    from mm_control.tracking_node import TrackingNode
+    from mm_msgs_py.messages import stamp_to_ns
+    from mm_sim.plant_node import PlantNode
+
+    period_ns = 2_000_000
+    plant = PlantNode(
+        namespace=namespace,
+        parameter_overrides=[
+            Parameter("mode", value="realtime"),
+            Parameter("control_period", value=period_ns * 1e-9),
+            Parameter("start_delay", value=0.1),
+        ],
+    )
+    nodes = [plant, TrackingNode(namespace=namespace), BalancingNode(namespace=namespace)]
+    watcher = Node("latency_watcher", namespace=namespace)
+    lags: list[int] = []
+    latest_truth = [0]
+
+    def on_truth(msg: JointState) -> None:
+        latest_truth[0] = stamp_to_ns(msg.header.stamp)
+
+    def on_feedback(msg: JointState) -> None:
+        if plant.faults.active:
+            lags.append(latest_truth[0] - stamp_to_ns(msg.header.stamp))
+
+    watcher.create_subscription(
+        JointState, topics.GROUND_TRUTH, on_truth, qos_for(topics.GROUND_TRUTH)
+    )
+    watcher.create_subscription(
+        JointState, topics.MOTOR_FEEDBACK, on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+    )
+    ex = SingleThreadedExecutor()
+    for n in [*nodes, watcher]:
+        ex.add_node(n)
+    try:
+        deadline = time.monotonic() + 30.0
+        while plant.plant.time < 0.5 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert plant.plant.time >= 0.5
+        answered = nodes[1].answered
+        result = plant.set_parameters(
+            [Parameter("inject_fault", value="{kind: feedback_latency, samples: 5, duration: 1}")]
+        )[0]
+        assert result.successful
+        while plant.faults.faults and plant.plant.time < plant.faults.faults[0].end + 0.1:
+            ex.spin_once(timeout_sec=0.05)
+        assert len(lags) > 100
+        inner = lags[2:-2]  # (the watcher sees the fault's start and end a little late)
+        assert min(inner) >= 5 * period_ns  # never fresher than 5 samples
+        assert int(np.median(lags)) == 5 * period_ns  # and, ticks on time, exactly 5 late
+        assert nodes[1].answered - answered > 300  # answers to the late samples went on
+    finally:
+        for n in [*nodes, watcher]:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
