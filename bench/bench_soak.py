@@ -553,8 +553,8 @@ def main() -> int:
     params = {
         "recorder": {"output": str(bag)},
         "planner": {},
-        "tracking": {"control_period": args.period},
-        "balancing": {"control_period": args.period},
+        "tracking": {"control_period": args.period, "max_feedback_age": 0.02},
+        "balancing": {"control_period": args.period, "max_feedback_age": 0.02},
         "plant": {
             "mode": "realtime",
             "control_period": args.period,

@@ -19,6 +19,10 @@ against the plan in force): on a trip the node publishes why on ``~/safety``
 (diagnostic_msgs/DiagnosticArray, latched), then holds the link where it was (STOPPING: new
 plans are ignored) or commands 0 V (ZEROED), until ``~/reset_supervisor`` (std_srvs/Trigger)
 is called; after a reset the link holds where it is until the next plan.
+
+``max_feedback_age`` (s, 0 = off; real time only, the realtime runner sets 0.02): a sample
+that arrives that much later than the timeliest recent one (a backlog after a stall or a
+restart) is not answered; see ``_stale``.
 """
 
 from __future__ import annotations
@@ -76,11 +80,20 @@ class ControllerNode(Node):
         declare_config(self, default_config())
         self.declare_parameter("control_period", 0.001)
         self.declare_parameter("counts_per_turn", 512)
+        # real time: a sample this much later than the timeliest recent one is not answered
+        self.declare_parameter("max_feedback_age", 0.0)
         self.config = read_config(self, default_config())
         period = self.get_parameter("control_period").value
         if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
             raise ParameterError(f"control_period = {period!r} s is outside [1e-05, 0.1] s")
         transmission = Transmission(counts_per_turn=self.get_parameter("counts_per_turn").value)
+        max_age = self.get_parameter("max_feedback_age").value
+        if not isinstance(max_age, numbers.Real) or not 0.0 <= max_age <= 10.0:
+            raise ParameterError(f"max_feedback_age = {max_age!r} s is outside [0, 10] s")
+        self._max_age_ns = round(max_age * 1e9)
+        self._delay_floor_ns: int | None = None
+        self._floor_wall_ns = 0
+        self.stale_samples = 0
         self.pair: ControllerPair = build_controllers(self.config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._processor = MeasurementProcessor(self.config.measurement, transmission)
@@ -229,6 +242,32 @@ class ControllerNode(Node):
                 )
         return SetParametersResult(successful=True)
 
+    def _stale(self, stamp_ns: int) -> bool:
+        """Real time: is this sample ``max_feedback_age`` later than the timeliest one of late?
+
+        delay = now - stamp holds the transport delay and any offset between the plant's clock
+        and ours; its floor (the smallest delay seen, rising 1 ms per second so it follows a
+        drifting clock) stands for "on time". A backlog (a restarted or a stalled process
+        working through its queue) is answered from its newest samples only: an answer to a
+        sample 0.2 s old would only be applied 0.2 s late."""
+        now = self.get_clock().now().nanoseconds
+        delay = now - stamp_ns
+        floor = self._delay_floor_ns
+        if floor is not None:
+            floor += (now - self._floor_wall_ns) // 1000  # +1 ms per s
+        self._floor_wall_ns = now
+        if floor is None or delay < floor:
+            floor = delay
+        self._delay_floor_ns = floor
+        if delay - floor <= self._max_age_ns:
+            return False
+        self.stale_samples += 1
+        self.get_logger().warning(
+            f"feedback {(delay - floor) * 1e-9:.3f} s late: not answered (backlog)",
+            throttle_duration_sec=1.0,
+        )
+        return True
+
     def _on_feedback(self, data: bytes) -> None:
         try:
             fb = motor_feedback_from_cdr(data)
@@ -239,6 +278,8 @@ class ControllerNode(Node):
             self.ignored_repeats += 1  # answered already (a re-send) or out of order
             return
         self._last_stamp = fb.stamp_ns
+        if self._max_age_ns and self._stale(fb.stamp_ns):
+            return
         last = self._last_good
         # dt: since the sample the law last saw (the control period for the first one)
         dt = self._period if last is None else (fb.stamp_ns - last.stamp_ns) * 1e-9

@@ -22,6 +22,7 @@ from typing import Any
 from mm_control.scenario_file import ScenarioSpec
 
 STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
+REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
 
 
 def _ros_args(params: dict[str, Any], params_file: Path | None = None) -> list[str]:
@@ -76,7 +77,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         procs.append(_spawn("mm_msgs_py.recorder_node", _ros_args({"output": str(bag)}), out_dir))
     procs.append(_spawn("mm_control.planner_node", _ros_args({}), out_dir))
     for module in ("mm_control.tracking_node", "mm_control.balancing_node"):
-        procs.append(_spawn(module, _ros_args({}, spec.controller_config), out_dir))
+        # (a backlog after a stall is not answered: see ControllerNode._stale)
+        args = _ros_args({"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE}, spec.controller_config)
+        procs.append(_spawn(module, args, out_dir))
     plant = _spawn("mm_sim.plant_node", _ros_args(plant_params), out_dir)
     rclpy.init()
     try:

@@ -287,7 +287,11 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
     from mm_control.controller_config import default_config
     from mm_msgs_py.parameters import flatten
 
-    known = set(flatten(default_config())) | {"control_period", "counts_per_turn"}
+    known = set(flatten(default_config())) | {
+        "control_period",
+        "counts_per_turn",
+        "max_feedback_age",
+    }
     values = dict(_keys(where, raw or {}, known))
     for name, value in values.items():
         if not isinstance(value, (bool, int, float, str)):

@@ -10,6 +10,7 @@ and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_clean
 
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import sys
@@ -27,8 +28,14 @@ class PeerTimeoutError(RuntimeError):
     """A peer the node depends on stopped answering (the message names the topic)."""
 
 
+_RCLPY_UP = [False]
+
+
 def _let_rclpy_shut_down(signum: int, frame: Any) -> None:
-    """The Python-level handler behind rclpy's: nothing to do (rclpy shuts down)."""
+    """The Python-level handler behind rclpy's: nothing to do (rclpy shuts the context down).
+    Before rclpy.init has put its handler in front, stop as Ctrl-C would."""
+    if not _RCLPY_UP[0]:
+        raise KeyboardInterrupt
 
 
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
@@ -43,12 +50,17 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     # spin loop below end on the shut-down context instead.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _let_rclpy_shut_down)
-    rclpy.init(args=list(args) if args is not None else None)
     node = None
     segments: set = set()
     code = EXIT_OK
     try:
+        rclpy.init(args=list(args) if args is not None else None)
+        _RCLPY_UP[0] = True
         node = node_factory()
+        # What exists now lives as long as the node: keep it out of the collector's way (full
+        # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
+        gc.collect()
+        gc.freeze()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):

@@ -60,12 +60,13 @@ TOPIC_QOS: dict[str, QoSProfile] = {
 }
 
 
-# A publisher of a per-sample stream keeps 5 s at 1 kHz: a reliable writer drops a sample from
+# A publisher of a per-sample stream keeps 1 s at 1 kHz: a reliable writer drops a sample from
 # its history when the history is full even if a reader (a starved recorder) has not taken it
 # yet, so the writer's depth, not the reader's, decides whether a loaded machine loses data.
-# Readers keep STREAM_QOS (100): a starved controller should not work through seconds of
+# (Deeper costs: 5000 made a restarted process take 2-4 s longer to join.) Readers keep
+# STREAM_QOS (100): a starved controller should not work through seconds of
 # stale samples. Depth does not take part in QoS matching.
-STREAM_PUBLISHER_QOS = _reliable(5000)
+STREAM_PUBLISHER_QOS = _reliable(1000)
 PER_SAMPLE_TOPICS = {
     topics.CLOCK,
     topics.MOTOR_FEEDBACK,
