@@ -77,9 +77,10 @@ def fault_records(messages: Sequence[Any]) -> list[FaultRecord]:
     starts: dict[int, tuple[float, str, dict[str, str]]] = {}
     ends: dict[int, float] = {}
     for msg in messages:
+        at = _stamp(msg)  # the sample's stamp: the run's time base (``at`` is plant time)
         for st in msg.status:
             v = _values(st)
-            index, at = int(v["index"]), float(v["at"])
+            index = int(v["index"])
             if st.message == "start":
                 params = {k: x for k, x in v.items() if k not in ("event", "index", "at")}
                 starts[index] = (at, v.get("kind", "?"), params)
@@ -123,6 +124,8 @@ def fault_responses(
             end = f.start + period
         end = min(end, last)
         during = (t >= f.start - 1e-12) & (t <= end + 1e-12)
+        if not during.any():  # (real time: the samples inside were not all published)
+            during = t == t[np.searchsorted(t, f.start - 1e-12)] if t[-1] >= f.start else during
         after = (t > end) & (t <= end + AFTER)
         verdict = next(
             (s for s in trips if f.start - 1e-12 <= s.t <= end + AFTER), None

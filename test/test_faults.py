@@ -230,3 +230,25 @@ def test_after_a_reset_outside_the_range_the_arm_may_be_brought_back():
     # ...and once back inside 30..150 deg the range rule holds again
     assert judge(sup, [sample(2, counts_at(149 * DEG))], None)[0].mode == OK
     assert judge(sup, [sample(3, counts_at(156 * DEG))], None)[0].mode == STOPPING
+
+
+def test_fault_responses_measure_the_error_the_recovery_and_the_verdict():
+    from mm_control.fault_report import FaultRecord, SafetyRecord, fault_responses
+
+    t = np.arange(0, 5.0, 0.001)
+    error = np.zeros_like(t)
+    error[(t >= 1.0) & (t < 1.5)] = 2.0 * DEG  # during the fault
+    error[(t >= 1.5) & (t < 1.8)] = 1.0 * DEG  # the aftermath, back in the band at 1.8 s
+    error[(t >= 1.9) & (t < 1.95)] = 0.6 * DEG  # a short excursion again: not yet recovered
+    faults = [
+        FaultRecord(0, "stuck_motor", 1.0, 1.5, {}),
+        FaultRecord(1, "payload_drop", 3.0, math.inf, {}),
+    ]
+    safety = [SafetyRecord("mm_tracking_controller", 1.2, "stopping", "trip", "why")]
+    r0, r1 = fault_responses(t, error, faults, safety, 0.001, 0.5 * DEG)
+    assert r0.max_abs_error_during_deg == pytest.approx(2.0)
+    assert r0.max_abs_error_after_deg == pytest.approx(1.0)
+    assert r0.recovery_time == pytest.approx(1.95 - 1.5, abs=1e-9)  # in the band for 0.2 s
+    assert (r0.supervisor_mode, r0.supervisor_delay) == ("stopping", pytest.approx(0.2))
+    assert r1.end == pytest.approx(3.001)  # instantaneous: one period
+    assert r1.recovery_time == 0.0 and r1.supervisor_mode == "ok"  # the trip was before it
