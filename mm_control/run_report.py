@@ -102,7 +102,8 @@ class RatingCheck:
 class LimitingEvent:
     """A run of periods in which the amplifier limited, from the ground truth.
 
-    current_limited / voltage_clamped / invalid_command: ``start`` .. ``end`` are the stamps of
+    output_off (0 V applied for a non-zero command: a tripped bridge or the real-time watchdog)
+    / current_limited / voltage_clamped / invalid_command: ``start`` .. ``end`` are the stamps of
     the samples that end the affected periods (a row's applied and commanded voltages are those
     of the period that ends at it). surge_exhausted: the stamps at which the limit in force
     (from that sample on) is the continuous current; its peak current is over the periods that
@@ -110,7 +111,7 @@ class LimitingEvent:
     """
 
     motor: str
-    kind: str  # current_limited | voltage_clamped | invalid_command | surge_exhausted
+    kind: str  # output_off | current_limited | voltage_clamped | invalid_command | surge_exhausted
     start: float
     end: float
     duration: float  # s
@@ -413,8 +414,11 @@ def _limiting(s: Signals, cfg: AnalysisConfig) -> list[LimitingEvent]:
             finite, np.clip(np.nan_to_num(cmd), -amp.max_voltage, amp.max_voltage), 0.0
         )
         reduction = np.abs(expected - applied)
+        # exactly 0 V for a non-zero command: the bridge is off (a trip, or the watchdog)
+        off = (applied == 0.0) & (np.abs(expected) > 1e-9)
         kinds = {
-            "current_limited": reduction > 1e-9 * (1.0 + np.abs(expected)),
+            "output_off": off,
+            "current_limited": (reduction > 1e-9 * (1.0 + np.abs(expected))) & ~off,
             "voltage_clamped": finite & (np.abs(np.nan_to_num(cmd)) > amp.max_voltage),
             "invalid_command": ~finite,
             "surge_exhausted": s.current_limit[:, i] < amp.surge_current * (1 - 1e-9),
@@ -447,7 +451,13 @@ def _limiting(s: Signals, cfg: AnalysisConfig) -> list[LimitingEvent]:
 def _limiting_summary(events: list[LimitingEvent]) -> list[LimitingSummary]:
     out = []
     for motor in MOTORS:
-        for kind in ("current_limited", "voltage_clamped", "invalid_command", "surge_exhausted"):
+        for kind in (
+            "output_off",
+            "current_limited",
+            "voltage_clamped",
+            "invalid_command",
+            "surge_exhausted",
+        ):
             ev = [e for e in events if e.motor == motor and e.kind == kind]
             out.append(LimitingSummary(motor, kind, len(ev), sum(e.duration for e in ev)))
     return out
