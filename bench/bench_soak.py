@@ -29,26 +29,31 @@ Exit code 0 if recorded == published for every compared topic, no log holds "Tra
 from __future__ import annotations
 
 import argparse
-import contextlib
-import ctypes
-import json
 import math
 import os
 import re
-import signal
-import struct
-import subprocess
 import sys
 import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+
+from soak_processes import Child, ros_args, spawn, stop  # noqa: E402
+from soak_results import (  # noqa: E402 - bench/ is the script's folder
+    RECORDER_RE,
+    BagScan,
+    exception_lines,
+    fmt,
+    memory_rows,
+    published_counts,
+    scan_bag,
+    truth_losses,
+)
 
 NODES = (  # (log name, module); started in this order (the plant last, once all listen)
     ("recorder", "mm_msgs_py.recorder_node"),
@@ -60,7 +65,6 @@ NODES = (  # (log name, module); started in this order (the plant last, once all
 REPORTING = ("plant", "tracking", "balancing")  # nodes that print "[mm_arm] published"
 FEEDBACK_SUBSCRIBERS = 4  # recorder, planner, two controllers: the plant waits for them
 STARTUP_TIMEOUT = 60.0  # s wall for the plant's first diagnostics
-STOP_TIMEOUT = 30.0  # s wall for a node to exit after SIGINT (the recorder closes its bag)
 SERVICE_TIMEOUT = 5.0  # s wall per service call / parameter set
 FAULT_SETTLE = 2.0  # s wall between a fault and the resets
 CYCLE = 12.0  # s wall, one pick-and-place cycle without its fault
@@ -69,11 +73,6 @@ RESETS = (
     ("balancing", "mm_balancing_controller/reset_supervisor"),
     ("plant", "mm_plant/reset_amplifier"),
 )
-PUBLISHED_RE = re.compile(r"\[mm_arm\] published (\{.*\})")
-RECORDER_RE = re.compile(r"^\s*(/\S+): received (\d+), written (\d+)", re.MULTILINE)
-EXCEPTION_RE = re.compile(r"Traceback|Exception")
-STAMP = struct.Struct("<iI")  # builtin_interfaces/Time in little-endian CDR
-STAMP_BE = struct.Struct(">iI")
 
 
 # --- the cycle and its faults ------------------------------------------------------------
@@ -126,72 +125,6 @@ def random_fault(rng: Any) -> dict[str, Any]:
 def fault_yaml(fault: dict[str, Any], index: int) -> str:
     """The YAML flow mapping; the comment makes every injection's string unique."""
     return "{" + ", ".join(f"{k}: {v}" for k, v in fault.items()) + "}  # soak fault " + str(index)
-
-
-# --- processes -----------------------------------------------------------------------------
-def _die_with_parent() -> None:
-    """Child side (before exec): SIGTERM if this soak process dies (no orphaned plant)."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
-@dataclass
-class Child:
-    name: str
-    module: str
-    proc: subprocess.Popen
-    log_path: Path
-    log: TextIO
-    rss: list[tuple[float, float]] = field(default_factory=list)  # (s since start, MB)
-    code: int | None = None
-
-    def rss_mb(self) -> float | None:
-        try:
-            text = Path(f"/proc/{self.proc.pid}/status").read_text()
-        except OSError:
-            return None
-        match = re.search(r"^VmRSS:\s+(\d+)\s+kB", text, re.MULTILINE)
-        return int(match.group(1)) / 1024.0 if match else None
-
-
-def ros_args(params: dict[str, Any]) -> list[str]:
-    args = ["--ros-args"]
-    for name, value in params.items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        args += ["-p", f"{name}:={text}"]
-    return args
-
-
-def spawn(name: str, module: str, args: list[str], out: Path) -> Child:
-    log_path = out / f"{name}.log"
-    log = open(log_path, "w")  # noqa: SIM115 - lives with the process
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", module, *args],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        env=env,
-        cwd=REPO,
-        start_new_session=True,  # a Ctrl-C reaches this process only: it stops them in order
-        preexec_fn=_die_with_parent,
-    )
-    return Child(name, module, proc, log_path, log)
-
-
-def stop(children: list[Child], timeout: float = STOP_TIMEOUT) -> None:
-    """SIGINT to each (by PID), then wait for all; a node that hangs is killed (code -9)."""
-    for child in children:
-        if child.proc.poll() is None:
-            child.proc.send_signal(signal.SIGINT)
-    for child in children:
-        try:
-            child.code = child.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            print(f"  {child.name} did not exit {timeout:g} s after SIGINT: killed")
-            child.proc.kill()
-            child.code = child.proc.wait()
-        child.log.close()
 
 
 # --- the driver ----------------------------------------------------------------------------
@@ -418,101 +351,6 @@ class Soak:
                     self.log(f"payload {value:g} kg" + ("" if why is None else f" FAILED: {why}"))
                 elif action == "goal":
                     self.send_goal(value)
-
-
-# --- reading the results -------------------------------------------------------------------
-def published_counts(child: Child) -> dict[str, int] | None:
-    match = PUBLISHED_RE.search(child.log_path.read_text(errors="replace"))
-    return json.loads(match.group(1)) if match else None
-
-
-@dataclass
-class BagScan:
-    read: dict[str, int]  # messages read per topic
-    meta: dict[str, int]  # the bag's metadata count per topic
-    truth_stamps: list[int]  # header stamps of plant/ground_truth [ns], in order
-    published_at: list[tuple[int, int]]  # (diagnostics stamp, samples_published so far)
-
-
-def scan_bag(bag: Path) -> BagScan:
-    """Count every topic's messages; keep what locates lost ground-truth samples in time."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    read: Counter[str] = Counter()
-    meta: Counter[str] = Counter()
-    stamps: list[int] = []
-    published_at: list[tuple[int, int]] = []
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
-        for conn in reader.connections:
-            meta[conn.topic] += conn.msgcount
-            read.setdefault(conn.topic, 0)
-        for conn, _, raw in reader.messages():
-            read[conn.topic] += 1
-            if conn.topic == "/plant/ground_truth":  # CDR: 4 bytes header, then the stamp
-                sec, nanosec = (
-                    STAMP.unpack_from(raw, 4) if raw[1] == 1 else STAMP_BE.unpack_from(raw, 4)
-                )
-                stamps.append(sec * 1_000_000_000 + nanosec)
-            elif conn.topic == "/plant/diagnostics":
-                msg = reader.deserialize(raw, conn.msgtype)
-                for status in msg.status:
-                    if status.name == "mm_plant: timing":
-                        values = {kv.key: kv.value for kv in status.values}
-                        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                        published_at.append((stamp, int(values["samples_published"])))
-    return BagScan(dict(read), dict(meta), stamps, published_at)
-
-
-def truth_losses(scan: BagScan) -> list[tuple[float, int]]:
-    """(plant time [s], samples lost since the previous diagnostics) where ground-truth
-    samples the plant published up to a diagnostics message are missing from the bag."""
-    import numpy as np
-
-    if not scan.truth_stamps:
-        return []
-    stamps = np.asarray(scan.truth_stamps)
-    t0 = int(stamps[0])
-    out = []
-    lost_before = 0
-    for stamp, published in scan.published_at:
-        lost = published - int(np.searchsorted(stamps, stamp, side="right"))
-        if lost != lost_before:
-            out.append(((stamp - t0) * 1e-9, lost - lost_before))
-            lost_before = lost
-    return out
-
-
-def memory_rows(children: list[Child], warmup: float) -> list[tuple[Any, ...]]:
-    import numpy as np
-
-    rows = []
-    for child in children:
-        late = [(t, mb) for t, mb in child.rss if t >= warmup]
-        if not late:
-            rows.append((child.name, None, None, None, None, 0))
-            continue
-        first, last = late[0][1], late[-1][1]
-        slope = None
-        if len(late) >= 2 and late[-1][0] > late[0][0]:
-            t = np.array([s[0] for s in late]) / 60.0
-            mb = np.array([s[1] for s in late])
-            slope = float(np.polyfit(t, mb, 1)[0])
-        rows.append((child.name, first, last, last - first, slope, len(late)))
-    return rows
-
-
-def exception_lines(child: Child) -> list[str]:
-    lines = child.log_path.read_text(errors="replace").splitlines()
-    hits = []
-    for i, line in enumerate(lines):
-        if EXCEPTION_RE.search(line):
-            hits.append(f"{child.log_path.name}:{i + 1}: {line.strip()}")
-    return hits
-
-
-def fmt(value: float | None, spec: str = "8.1f") -> str:
-    return format(value, spec) if value is not None else format("n/a", f">{spec.split('.')[0]}")
 
 
 def main() -> int:
