@@ -20,3 +20,9 @@
     peer_timeout: 10.0           # s wall: lockstep error when a command is this late
     resend_period: 0.2           # s wall: re-send an unanswered sample
     watchdog_timeout: 0.05       # s: realtime amplifier watchdog
+    overcurrent_trip_current: 0.0  # A: a period ending above it trips the bridge; 0 = never
+    # Faults (README "Faults"): a YAML list of mappings, scheduled in plant time, e.g.
+    #   "[{kind: encoder_glitch, t: 2.0, motor: micro, counts: 200}]"
+    faults: ""
+    # At run time: ros2 param set /mm_plant inject_fault "{kind: feedback_loss, probability: 0.2}"
+    inject_fault: ""
