@@ -20,9 +20,10 @@ against the plan in force): on a trip the node publishes why on ``~/safety``
 plans are ignored) or commands 0 V (ZEROED), until ``~/reset_supervisor`` (std_srvs/Trigger)
 is called; after a reset the link holds where it is until the next plan.
 
-``max_feedback_age`` (s, 0 = off; real time only, the realtime runner sets 0.02): a sample
-that arrives that much later than the timeliest recent one (a backlog after a stall or a
-restart) is not answered; see ``_stale``.
+``max_feedback_age`` (s, default 0.02, 0 = off): in real time, a sample that arrives that
+much later than the timeliest recent one (a backlog after a stall or a restart) is not
+answered; see ``_stale``. In lockstep it never applies: with sim time the node clock is the
+sample's time, without it the stamps (plant time from 0) are far from the wall clock.
 """
 
 from __future__ import annotations
@@ -65,6 +66,8 @@ from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
+DEFAULT_MAX_FEEDBACK_AGE = 0.02  # s
+WALL_CLOCK_STAMPS = 3600 * 10**9  # ns: a delay beyond this means the stamps are plant time
 STATE_TOPIC = "~/state"
 SAFETY_TOPIC = "~/safety"
 SAFETY_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
@@ -81,7 +84,7 @@ class ControllerNode(Node):
         self.declare_parameter("control_period", 0.001)
         self.declare_parameter("counts_per_turn", 512)
         # real time: a sample this much later than the timeliest recent one is not answered
-        self.declare_parameter("max_feedback_age", 0.0)
+        self.declare_parameter("max_feedback_age", DEFAULT_MAX_FEEDBACK_AGE)
         self.config = read_config(self, default_config())
         period = self.get_parameter("control_period").value
         if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
@@ -247,11 +250,14 @@ class ControllerNode(Node):
 
         delay = now - stamp holds the transport delay and any offset between the plant's clock
         and ours; its floor (the smallest delay seen, rising 1 ms per second so it follows a
-        drifting clock) stands for "on time". A backlog (a restarted or a stalled process
-        working through its queue) is answered from its newest samples only: an answer to a
-        sample 0.2 s old would only be applied 0.2 s late."""
+        drifting clock) stands for "on time". Stamps more than an hour from the node's clock
+        are plant time (lockstep without sim time): never stale. A backlog (a restarted or a
+        stalled process working through its queue) is answered from its newest samples only:
+        an answer to a sample 0.2 s old would only be applied 0.2 s late."""
         now = self.get_clock().now().nanoseconds
         delay = now - stamp_ns
+        if abs(delay) > WALL_CLOCK_STAMPS:  # lockstep without sim time: stamps are plant time
+            return False
         floor = self._delay_floor_ns
         if floor is not None:
             floor += (now - self._floor_wall_ns) // 1000  # +1 ms per s

@@ -204,3 +204,38 @@ def test_non_finite_feedback_is_not_shown_to_the_law(namespace, executor):
         assert spin_until(ex, lambda k=k: len(macro) == k + 1, 5.0)
     assert balancing.rejected_samples == 1
     assert macro[1] == macro[0] and all(math.isfinite(v) for v in macro)
+
+
+def test_in_real_time_a_stale_backlog_is_not_answered(namespace, executor):
+    """Stamps on the wall clock (real time): samples that arrive 0.15 s after their stamps,
+    while the timeliest arrived at once, are skipped (max_feedback_age 0.02 s); fresh
+    samples are answered again."""
+    tracking = TrackingNode(namespace=namespace)
+    plant = FakePlant(namespace)
+    ex = executor
+    ex.add_node(tracking)
+    ex.add_node(plant)
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
+    counts = Transmission().micro_counts(math.radians(90.0))
+    last = [0]
+
+    def send(stamp: int) -> None:
+        last[0] = stamp
+        plant.pub.publish(MotorFeedback(stamp, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
+        spin_until(ex, lambda: False, 0.01)
+
+    def now() -> int:
+        return tracking.get_clock().now().nanoseconds
+
+    for _ in range(5):
+        send(now())
+    assert tracking.answered == 5 and tracking.stale_samples == 0
+    old = last[0]
+    spin_until(ex, lambda: False, 0.15)  # a stall: these three were due 0.15 s ago
+    for k in range(1, 4):
+        send(old + k * 1_000_000)
+    assert tracking.stale_samples == 3 and tracking.answered == 5
+    for _ in range(3):
+        send(now())
+    assert tracking.answered == 8 and tracking.stale_samples == 3
