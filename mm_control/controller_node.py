@@ -95,6 +95,8 @@ class ControllerNode(Node):
             raise ParameterError(f"max_feedback_age = {max_age!r} s is outside [0, 10] s")
         self._max_age_ns = round(max_age * 1e9)
         self._delay_floor_ns: int | None = None
+        # sim time is lockstep (and its clock reads 0 until the first /clock): never stale
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._floor_wall_ns = 0
         self.stale_samples = 0
         self.pair: ControllerPair = build_controllers(self.config)
@@ -243,6 +245,8 @@ class ControllerNode(Node):
                     successful=False,
                     reason=f"{change.name} is read-only at run time (restart the node)",
                 )
+        for change in changes:
+            self._sim_time = bool(change.value)
         return SetParametersResult(successful=True)
 
     def _stale(self, stamp_ns: int) -> bool:
@@ -254,6 +258,8 @@ class ControllerNode(Node):
         are plant time (lockstep without sim time): never stale. A backlog (a restarted or a
         stalled process working through its queue) is answered from its newest samples only:
         an answer to a sample 0.2 s old would only be applied 0.2 s late."""
+        if self._sim_time:
+            return False
         now = self.get_clock().now().nanoseconds
         delay = now - stamp_ns
         if abs(delay) > WALL_CLOCK_STAMPS:  # lockstep without sim time: stamps are plant time

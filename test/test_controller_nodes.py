@@ -239,3 +239,32 @@ def test_in_real_time_a_stale_backlog_is_not_answered(namespace, executor):
     for _ in range(3):
         send(now())
     assert tracking.answered == 8 and tracking.stale_samples == 3
+
+
+def test_with_sim_time_no_sample_is_ever_stale_even_before_the_first_clock(namespace, executor):
+    """Lockstep with sim time: the node's clock reads 0 until /clock arrives, then jumps to the
+    plant's time; the stale-backlog rule must not take that jump for a 3 s backlog."""
+    from rosgraph_msgs.msg import Clock
+
+    from mm_msgs_py.messages import ns_to_stamp
+
+    tracking = TrackingNode(
+        namespace=namespace, parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
+    plant = FakePlant(namespace)
+    clock = plant.create_publisher(Clock, "/clock", qos_for(topics.CLOCK))
+    ex = executor
+    ex.add_node(tracking)
+    ex.add_node(plant)
+    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
+    spin_until(ex, lambda: False, 0.3)
+    counts = Transmission().micro_counts(math.radians(90.0))
+    for k in range(6):
+        stamp = 3_000_000_000 + k * 1_000_000
+        if k >= 2:  # the clock starts only now
+            msg = Clock()
+            ns_to_stamp(stamp, msg.clock)
+            clock.publish(msg)
+        plant.pub.publish(MotorFeedback(stamp, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
+        assert spin_until(ex, lambda k=k: len(plant.micro) == k + 1, 5.0)
+    assert tracking.stale_samples == 0 and tracking.answered == 6

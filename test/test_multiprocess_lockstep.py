@@ -114,3 +114,72 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         ex.remove_node(user)
         user.destroy_node()
         ex.shutdown()
+
+
+def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits(namespace):
+    """Lockstep, separate processes: while the tracking controller is dead the plant waits
+    (re-sending the pending sample); a new process answers it and the run goes on, holding."""
+    from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
+
+    ns = ["--ros-args", "-r", f"__ns:={namespace}"]
+    env = dict(os.environ)
+
+    def start(module: str, *params: str) -> subprocess.Popen:
+        args = [a for p in params for a in ("-p", p)]
+        return subprocess.Popen(
+            [sys.executable, "-m", module, *ns, *args],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    procs = {
+        "tracking": start("mm_control.tracking_node"),
+        "balancing": start("mm_control.balancing_node"),
+        "planner": start("mm_control.planner_node"),
+        "plant": start(
+            "mm_sim.plant_node",
+            "peer_timeout:=60.0",
+            "payload_mass:=0.35",
+            "initial_nut_position:=0.0322066",
+            "initial_link_angle:=1.5707963",
+        ),
+    }
+    user = User(namespace)
+    ex = SingleThreadedExecutor()
+    ex.add_node(user)
+    crashed: set = set()
+    try:
+        assert spin_until(ex, lambda: user.truth is not None and user.truth.stamp_ns > 1e9, 60)
+        crashed |= mapped_segments(procs["tracking"].pid)
+        procs["tracking"].send_signal(signal.SIGKILL)
+        assert procs["tracking"].wait(timeout=10.0) == -signal.SIGKILL
+        spin_until(ex, lambda: False, 0.5)
+        waiting_at = user.truth.stamp_ns
+        spin_until(ex, lambda: False, 1.0)
+        assert user.truth.stamp_ns == waiting_at  # the plant waits for the dead peer
+        procs["tracking (restarted)"] = start("mm_control.tracking_node")
+        assert spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
+        assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
+    finally:
+        alive = {name: p for name, p in procs.items() if p.poll() is None}
+        for proc in alive.values():
+            proc.send_signal(signal.SIGINT)
+        codes = {name: p.returncode for name, p in procs.items() if name not in alive}
+        for name, proc in alive.items():
+            try:
+                codes[name] = proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                codes[name] = proc.wait()
+        ex.remove_node(user)
+        user.destroy_node()
+        ex.shutdown()
+        orphaned_segments_removed(crashed)
+    assert codes == {
+        "tracking": -signal.SIGKILL,
+        "balancing": 0,
+        "planner": 0,
+        "plant": 0,
+        "tracking (restarted)": 0,
+    }
