@@ -34,12 +34,11 @@ import numbers
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from mm_control.controller_config import ControllerPair, build_controllers, default_config
@@ -57,9 +56,11 @@ from mm_msgs_py.messages import (
     MessageFormatError,
     MotorFeedback,
     TrajectoryKnots,
+    diagnostic_status,
     motor_feedback_from_cdr,
     ns_to_stamp,
 )
+from mm_msgs_py.node_runtime import serve_trigger
 from mm_msgs_py.parameters import declare_config, read_config
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
@@ -70,7 +71,6 @@ DEFAULT_MAX_FEEDBACK_AGE = 0.02  # s
 WALL_CLOCK_STAMPS = 3600 * 10**9  # ns: a delay beyond this means the stamps are plant time
 STATE_TOPIC = "~/state"
 SAFETY_TOPIC = "~/safety"
-SAFETY_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
 class ControllerNode(Node):
@@ -123,7 +123,7 @@ class ControllerNode(Node):
         )
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_PUBLISHER_QOS)
         self._safety_pub = self.create_publisher(DiagnosticArray, SAFETY_TOPIC, LATCHED_QOS)
-        self.create_service(Trigger, "~/reset_supervisor", self._on_reset_supervisor)
+        serve_trigger(self, "~/reset_supervisor", self.reset_supervisor)
         self.create_subscription(
             JointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos_for(topics.TRAJECTORY)
         )
@@ -166,16 +166,11 @@ class ControllerNode(Node):
             "mode": verdict.name,
             "event": event,
             "hold_angle_deg": f"{math.degrees(verdict.hold_angle):.6f}",
-            "trips": str(self.supervisor.trips),
+            "trips": self.supervisor.trips,
         }
+        # the supervisor's modes are the diagnostic levels: ok 0, stopping 1 (WARN), zeroed 2
         arr.status.append(
-            DiagnosticStatus(
-                level=SAFETY_LEVELS[verdict.mode],
-                name=self.get_name(),
-                message=verdict.reason or "ok",
-                hardware_id="mm_arm",
-                values=[KeyValue(key=k, value=v) for k, v in values.items()],
-            )
+            diagnostic_status(self.get_name(), verdict.mode, verdict.reason or "ok", values)
         )
         self._safety_pub.publish(arr)
 
@@ -204,11 +199,6 @@ class ControllerNode(Node):
         )
         self.get_logger().info(message)
         return message
-
-    def _on_reset_supervisor(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        response.message = self.reset_supervisor()
-        response.success = True
-        return response
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:

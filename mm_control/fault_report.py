@@ -124,8 +124,8 @@ def fault_responses(
             end = f.start + period
         end = min(end, last)
         during = (t >= f.start - 1e-12) & (t <= end + 1e-12)
-        if not during.any():  # (real time: the samples inside were not all published)
-            during = t == t[np.searchsorted(t, f.start - 1e-12)] if t[-1] >= f.start else during
+        if not during.any() and t[-1] >= f.start:  # real time: not every sample is published
+            during = t == t[np.searchsorted(t, f.start - 1e-12)]  # the first one after start
         after = (t > end) & (t <= end + AFTER)
         verdict = next(
             (s for s in trips if f.start - 1e-12 <= s.t <= end + AFTER), None

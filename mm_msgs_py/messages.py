@@ -63,6 +63,25 @@ def _joint_state() -> Any:
     return JointState()
 
 
+def diagnostic_status(
+    name: str, level: int, message: str, values: dict[str, Any], float_format: str = ".6g"
+) -> Any:
+    """A diagnostic_msgs/DiagnosticStatus of mm_arm: ``values`` as KeyValue text (floats in
+    ``float_format``), ``level`` 0 OK, 1 WARN, 2 ERROR."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    return DiagnosticStatus(
+        level=bytes([level]),
+        name=name,
+        message=message,
+        hardware_id="mm_arm",
+        values=[
+            KeyValue(key=k, value=format(v, float_format) if isinstance(v, float) else str(v))
+            for k, v in values.items()
+        ],
+    )
+
+
 def _check_names(msg: Any, expected: tuple[str, ...]) -> None:
     names = tuple(msg.name)
     if names != expected:

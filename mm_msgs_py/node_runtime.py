@@ -31,6 +31,19 @@ class PeerTimeoutError(RuntimeError):
 _RCLPY_UP = [False]
 
 
+def serve_trigger(node: Any, name: str, action: Callable[[], str]) -> Any:
+    """A std_srvs/Trigger service on ``node`` that runs ``action`` and answers success with
+    the message it returns."""
+    from std_srvs.srv import Trigger
+
+    def answer(request: Any, response: Any) -> Any:
+        response.message = action()
+        response.success = True
+        return response
+
+    return node.create_service(Trigger, name, answer)
+
+
 def _let_rclpy_shut_down(signum: int, frame: Any) -> None:
     """The Python-level handler behind rclpy's: nothing to do (rclpy shuts the context down).
     Before rclpy.init has put its handler in front, stop as Ctrl-C would."""

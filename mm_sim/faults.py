@@ -3,7 +3,7 @@
     Fault(kind, start, duration, motor, ...)      one fault, validated like every parameter
     parse_faults(text)                            YAML (a mapping or a list) -> [Fault]
     FaultInjector(plant, seed)
-        .schedule(fault)                          add a fault (run time: start >= now)
+        .schedule(fault) / .schedule_now(fault, now)   add a fault (run time: from now on)
         .before_period(plant)                     plant-side faults for the period from now
         .deliver(sample) -> MotorFeedback | None  sensor faults, then the transport
 
@@ -168,6 +168,7 @@ class FaultInjector:
         self.faults: list[Fault] = []
         self._rngs: list[np.random.Generator] = []
         self._state: list[str] = []  # pending | active | ended
+        self._live: list[int] = []  # indices not ended yet: the per-sample work is over them
         self._frozen: dict[int, int] = {}  # dropout index -> frozen counts
         self._history: deque[MotorFeedback] = deque(maxlen=MAX_LATENCY + 1)
         self._last_delivered = -1
@@ -176,26 +177,22 @@ class FaultInjector:
         self.delayed_samples = 0
 
     # --- schedule ------------------------------------------------------------------------
-    def schedule(self, fault: Fault, now: float | None = None) -> Fault:
-        """Add ``fault``; at run time (``now`` given) it may not start in the past."""
-        if now is not None and fault.start < now - 1e-12:
-            raise ParameterError(
-                f"fault {fault.kind}: start {fault.start} s is in the past "
-                f"(plant time {now:.4f} s)"
-            )
+    def schedule(self, fault: Fault) -> Fault:
+        """Add ``fault`` (a start already past acts from the next sample)."""
         index = len(self.faults)
         self.faults.append(fault)
         self._rngs.append(np.random.default_rng([self._seed, index, 0x4D4D]))
         self._state.append("pending")
+        self._live.append(index)
         return fault
 
     def schedule_now(self, fault: Fault, now: float) -> Fault:
         """Run-time injection: a fault without an explicit start begins at ``now``."""
-        return self.schedule(replace(fault, start=max(fault.start, now)), now)
+        return self.schedule(replace(fault, start=max(fault.start, now)))
 
     @property
     def active(self) -> list[Fault]:
-        return [f for f, s in zip(self.faults, self._state, strict=True) if s == "active"]
+        return [self.faults[i] for i in self._live if self._state[i] == "active"]
 
     # --- time ------------------------------------------------------------------------------
     def _window(self, i: int, fault: Fault) -> tuple[float, float]:
@@ -208,27 +205,27 @@ class FaultInjector:
         return fault.start - eps, end - eps
 
     def _update_states(self, t: float, stamp_ns: int) -> None:
-        for i, fault in enumerate(self.faults):
-            state = self._state[i]
-            if state == "ended":
-                continue
+        for i in list(self._live):
+            fault, state = self.faults[i], self._state[i]
             begin, end = self._window(i, fault)
             if state == "pending" and t >= begin:
                 self._state[i] = state = "active"
                 self.events.append(FaultEvent(i, fault, "start", stamp_ns))
             if state == "active" and t >= end:
                 self._state[i] = "ended"
+                self._live.remove(i)
                 self._frozen.pop(i, None)
                 self.events.append(FaultEvent(i, fault, "end", stamp_ns))
 
     # --- plant side ------------------------------------------------------------------------
     def before_period(self, plant: JointPlant) -> None:
         """Faults that act on the hardware for the period that starts now."""
-        if not self.faults:
+        if not self._live and not any(plant.locked_motors):
             return
         self._update_states(plant.time, plant.stamp_ns)
         locked = [False, False]
-        for i, fault in enumerate(self.faults):
+        for i in self._live:
+            fault = self.faults[i]
             if self._state[i] != "active":
                 continue
             motor = MOTORS.index(fault.motor)
@@ -245,14 +242,15 @@ class FaultInjector:
     # --- sensor and transport side --------------------------------------------------------
     def deliver(self, sample: MotorFeedback) -> MotorFeedback | None:
         """The sample as ``motors/feedback`` carries it now, or None if nothing arrives."""
-        if not self.faults:
+        if not self._live:  # none pending or active: no history is needed either
             self._last_delivered = sample.stamp_ns
             return sample
         self._update_states(sample.stamp_ns * 1e-9, sample.stamp_ns)
         counts = [sample.micro_counts, sample.macro_counts]
         velocity = [sample.micro_velocity, sample.macro_velocity]
         latency, loss = 0, []
-        for i, fault in enumerate(self.faults):
+        for i in self._live:
+            fault = self.faults[i]
             if self._state[i] != "active":
                 continue
             motor = MOTORS.index(fault.motor)

@@ -29,21 +29,20 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
 
 from mm_msgs_py import topics
-from mm_msgs_py.messages import ns_to_stamp
-from mm_msgs_py.node_runtime import PeerTimeoutError, run_node
+from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
+from mm_msgs_py.node_runtime import PeerTimeoutError, run_node, serve_trigger
 from mm_msgs_py.qos import publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
-from mm_sim.diagnostics import StatusReport, plant_statuses
+from mm_sim.diagnostics import OK, WARN, StatusReport, plant_statuses
 from mm_sim.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
 from mm_sim.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
 from mm_sim.plant import JointPlant
@@ -170,7 +169,7 @@ class PlantNode(Node):
         self._fault_pub = self.create_publisher(
             DiagnosticArray, topics.FAULTS, qos_for(topics.FAULTS)
         )
-        self.create_service(Trigger, "~/reset_amplifier", self._on_reset_amplifier)
+        serve_trigger(self, "~/reset_amplifier", self.reset_amplifiers)
         self._clock_pub = (
             self.create_publisher(Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK))
             if self.mode == "lockstep"
@@ -298,11 +297,6 @@ class PlantNode(Node):
         self.get_logger().info(message)
         return message
 
-    def _on_reset_amplifier(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        response.message = self.reset_amplifiers()
-        response.success = True
-        return response
-
     def _publish_fault_events(self, events: list[FaultEvent], offset_ns: int) -> None:
         arr = DiagnosticArray()
         ns_to_stamp(offset_ns + events[0].stamp_ns, arr.header.stamp)
@@ -310,15 +304,12 @@ class PlantNode(Node):
             values = {"event": ev.event, "index": ev.index, **ev.fault.summary()}
             values["at"] = ev.stamp_ns * 1e-9
             arr.status.append(
-                DiagnosticStatus(
-                    level=DiagnosticStatus.WARN if ev.event == "start" else DiagnosticStatus.OK,
-                    name=f"mm_plant: fault {ev.index} {ev.fault.kind}",
-                    message=ev.event,
-                    hardware_id="mm_arm",
-                    values=[
-                        KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
-                        for k, v in values.items()
-                    ],
+                diagnostic_status(
+                    f"mm_plant: fault {ev.index} {ev.fault.kind}",
+                    WARN if ev.event == "start" else OK,
+                    ev.event,
+                    values,
+                    float_format=".9g",  # plant time to the nanosecond
                 )
             )
             self.get_logger().warning(
@@ -592,13 +583,7 @@ class PlantNode(Node):
         )
         for report in [*plant_statuses(self.plant), timing, faults]:
             arr.status.append(
-                DiagnosticStatus(
-                    level=bytes([report.level]),
-                    name=report.name,
-                    message=report.message,
-                    hardware_id="mm_arm",
-                    values=[KeyValue(key=k, value=v) for k, v in report.key_values()],
-                )
+                diagnostic_status(report.name, report.level, report.message, report.values)
             )
         self._diag_pub.publish(arr)
 

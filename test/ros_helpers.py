@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,3 +17,21 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout: float) -> 
             return True
         executor.spin_once(timeout_sec=0.01)
     return predicate()
+
+
+def stop_processes(procs: dict[str, Any], timeout: float = 10.0) -> dict[str, Any]:
+    """SIGINT (by PID) to every process of ``procs`` still running, then wait for each.
+
+    Returns the exit codes by name: those that had ended keep theirs; one that does not exit
+    within ``timeout`` s is killed and reported as ``"hung on SIGINT, killed: <code>"``."""
+    alive = {name: p for name, p in procs.items() if p.poll() is None}
+    for proc in alive.values():
+        proc.send_signal(signal.SIGINT)
+    codes = {name: p.returncode for name, p in procs.items() if name not in alive}
+    for name, proc in alive.items():
+        try:
+            codes[name] = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            codes[name] = f"hung on SIGINT, killed: {proc.wait()}"
+    return codes

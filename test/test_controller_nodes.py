@@ -106,14 +106,19 @@ class FakePlant(Node):
         self.pub.publish(MotorFeedback(k * 1_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg())
 
 
-def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor):
-    tracking = TrackingNode(namespace=namespace)
-    plant = FakePlant(namespace)
-    ex = executor
-    ex.add_node(tracking)
+def connected(ex, controller, plant: FakePlant):
+    """Both nodes on ``ex``, the controller matched on the plant's feedback and settled."""
+    ex.add_node(controller)
     ex.add_node(plant)
     assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
     spin_until(ex, lambda: False, 0.3)
+    return ex
+
+
+def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor):
+    tracking = TrackingNode(namespace=namespace)
+    plant = FakePlant(namespace)
+    ex = connected(executor, tracking, plant)
     for k in (0, 1, 1, 2, 1, 3):  # a re-send of 1 and an out-of-order 1
         plant.sample(k, math.radians(90.0))
         spin_until(ex, lambda: False, 0.05)
@@ -156,12 +161,8 @@ def test_an_encoder_glitch_is_answered_with_the_last_command_then_resynced(names
         namespace=namespace, parameter_overrides=[Parameter("measurement.resync_after", value=3)]
     )
     plant = FakePlant(namespace)
-    ex = executor
-    ex.add_node(tracking)
-    ex.add_node(plant)
+    ex = connected(executor, tracking, plant)
     phi = math.radians(90.0)
-    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-    spin_until(ex, lambda: False, 0.3)
 
     def send(k: int, counts_offset: int) -> None:
         counts = Transmission().micro_counts(phi) + counts_offset
@@ -212,11 +213,7 @@ def test_in_real_time_a_stale_backlog_is_not_answered(namespace, executor):
     samples are answered again."""
     tracking = TrackingNode(namespace=namespace)
     plant = FakePlant(namespace)
-    ex = executor
-    ex.add_node(tracking)
-    ex.add_node(plant)
-    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-    spin_until(ex, lambda: False, 0.3)
+    ex = connected(executor, tracking, plant)
     counts = Transmission().micro_counts(math.radians(90.0))
     last = [0]
 
@@ -253,11 +250,7 @@ def test_with_sim_time_no_sample_is_ever_stale_even_before_the_first_clock(names
     )
     plant = FakePlant(namespace)
     clock = plant.create_publisher(Clock, "/clock", qos_for(topics.CLOCK))
-    ex = executor
-    ex.add_node(tracking)
-    ex.add_node(plant)
-    assert spin_until(ex, lambda: plant.pub.get_subscription_count() > 0, 10.0)
-    spin_until(ex, lambda: False, 0.3)
+    ex = connected(executor, tracking, plant)
     counts = Transmission().micro_counts(math.radians(90.0))
     for k in range(6):
         stamp = 3_000_000_000 + k * 1_000_000

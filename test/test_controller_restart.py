@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
+from ros_helpers import spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -295,16 +295,7 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
             f"100 deg: {hold_100}\n{why()}"
         )
     finally:
-        alive = {name: p for name, p in procs.items() if p.poll() is None}
-        for proc in alive.values():
-            proc.send_signal(signal.SIGINT)
-        codes = {name: p.returncode for name, p in procs.items() if name not in alive}
-        for name, proc in alive.items():
-            try:
-                codes[name] = proc.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[name] = f"hung on SIGINT, killed: {proc.wait()}"
+        codes = stop_processes(procs)
         ex.remove_node(watcher)
         watcher.close()
         ex.shutdown()

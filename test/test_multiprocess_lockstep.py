@@ -15,7 +15,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
+from ros_helpers import spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -162,16 +162,7 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         assert spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
         assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
     finally:
-        alive = {name: p for name, p in procs.items() if p.poll() is None}
-        for proc in alive.values():
-            proc.send_signal(signal.SIGINT)
-        codes = {name: p.returncode for name, p in procs.items() if name not in alive}
-        for name, proc in alive.items():
-            try:
-                codes[name] = proc.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[name] = proc.wait()
+        codes = stop_processes(procs)
         ex.remove_node(user)
         user.destroy_node()
         ex.shutdown()

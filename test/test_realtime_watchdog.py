@@ -15,7 +15,7 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
+from ros_helpers import spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mm_msgs_py import topics  # noqa: E402
@@ -94,15 +94,7 @@ def test_a_stopped_controller_trips_the_watchdog_and_its_return_clears_it(namesp
         assert int(watcher.timing["watchdog_trips"]) == trips_before + 1
     finally:
         procs["tracking"].send_signal(signal.SIGCONT)
-        for proc in procs.values():
-            proc.send_signal(signal.SIGINT)
-        codes = {}
-        for name, proc in procs.items():
-            try:
-                codes[name] = proc.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[name] = proc.wait()
+        codes = stop_processes(procs)
         ex.remove_node(watcher)
         watcher.destroy_node()
         ex.shutdown()
