@@ -245,6 +245,31 @@ class FaultInjector:
         if not self._live:  # none pending or active: no history is needed either
             self._last_delivered = sample.stamp_ns
             return sample
+        corrupted, latency, loss = self._measure(sample)
+        out: MotorFeedback | None = corrupted
+        if latency:
+            old = self._history[-1 - latency] if len(self._history) > latency else None
+            out = old if old is not None and old.stamp_ns > self._last_delivered else None
+            self.delayed_samples += 1
+        for i in loss:  # one draw per sample and fault: the same seed, the same losses
+            lost = float(self._rngs[i].random()) < self.faults[i].probability
+            if lost and out is not None:
+                out = None
+                self.lost_samples += 1
+        if out is not None:
+            self._last_delivered = out.stamp_ns
+        return out
+
+    def observe(self, sample: MotorFeedback) -> None:
+        """A sample that was measured but not sent (a late real-time tick integrates several
+        periods and sends only the newest): kept, so that a latency of N samples stays N
+        periods in time."""
+        if self._live:
+            self._measure(sample)
+
+    def _measure(self, sample: MotorFeedback) -> tuple[MotorFeedback, int, list[int]]:
+        """The sample with the sensor faults applied, appended to the history; with the
+        latency and the loss faults active for it."""
         self._update_states(sample.stamp_ns * 1e-9, sample.stamp_ns)
         counts = [sample.micro_counts, sample.macro_counts]
         velocity = [sample.micro_velocity, sample.macro_velocity]
@@ -269,19 +294,7 @@ class FaultInjector:
             sample.stamp_ns, counts[0], counts[1], velocity[0], velocity[1], *sample[5:]
         )
         self._history.append(corrupted)
-        out: MotorFeedback | None = corrupted
-        if latency:
-            old = self._history[-1 - latency] if len(self._history) > latency else None
-            out = old if old is not None and old.stamp_ns > self._last_delivered else None
-            self.delayed_samples += 1
-        for i in loss:  # one draw per sample and fault: the same seed, the same losses
-            lost = float(self._rngs[i].random()) < self.faults[i].probability
-            if lost and out is not None:
-                out = None
-                self.lost_samples += 1
-        if out is not None:
-            self._last_delivered = out.stamp_ns
-        return out
+        return corrupted, latency, loss
 
     def drain_events(self) -> list[FaultEvent]:
         events, self.events = self.events, []

@@ -467,10 +467,12 @@ class PlantNode(Node):
                 self._watchdog_active = False
                 self.get_logger().info("watchdog: commands back, amplifiers resume")
             v_m, v_M = self._held
-        for _ in range(due):
+        for step in range(due):
             self._advance(v_m, v_M)
             if self.finished:
                 return
+            if step < due - 1:
+                self.faults.observe(self.plant.feedback)  # measured, never sent
         self._publish_sample()
 
     # --- shared ----------------------------------------------------------------------

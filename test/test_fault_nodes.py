@@ -4,6 +4,7 @@ run with every fault."""
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import subprocess
@@ -294,15 +295,17 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
     )
     nodes = [plant, TrackingNode(namespace=namespace), BalancingNode(namespace=namespace)]
     watcher = Node("latency_watcher", namespace=namespace)
-    lags: list[int] = []
-    latest_truth = [0]
+    # The publishing tick of a feedback message is told by the DDS source timestamps, not by
+    # arrival order (a busy executor may take the next tick's ground truth first): the plant
+    # publishes each tick's ground truth just before its feedback, from one thread.
+    truths: list[tuple[int, int]] = []  # (source timestamp, stamp)
+    feedbacks: list[tuple[int, int]] = []
 
-    def on_truth(msg: JointState) -> None:
-        latest_truth[0] = stamp_to_ns(msg.header.stamp)
+    def on_truth(msg: JointState, info) -> None:
+        truths.append((info["source_timestamp"], stamp_to_ns(msg.header.stamp)))
 
-    def on_feedback(msg: JointState) -> None:
-        if plant.faults.active:
-            lags.append(latest_truth[0] - stamp_to_ns(msg.header.stamp))
+    def on_feedback(msg: JointState, info) -> None:
+        feedbacks.append((info["source_timestamp"], stamp_to_ns(msg.header.stamp)))
 
     watcher.create_subscription(
         JointState, topics.GROUND_TRUTH, on_truth, qos_for(topics.GROUND_TRUTH)
@@ -325,11 +328,24 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
         assert result.successful
         while plant.faults.faults and plant.plant.time < plant.faults.faults[0].end + 0.1:
             ex.spin_once(timeout_sec=0.05)
-        assert len(lags) > 100
-        inner = lags[2:-2]  # (the watcher sees the fault's start and end a little late)
-        assert min(inner) >= 5 * period_ns  # never fresher than 5 samples
-        assert int(np.median(lags)) == 5 * period_ns  # and, ticks on time, exactly 5 late
-        assert nodes[1].answered - answered > 300  # answers to the late samples went on
+        truth_sources = [source for source, _ in truths]
+        lags, sent = [], []
+        for source, stamp in feedbacks:
+            tick = bisect.bisect_right(truth_sources, source) - 1  # the tick that sent it
+            if tick >= 0:
+                lags.append(truths[tick][1] - stamp)
+                sent.append(truths[tick][1])
+        late = [i for i, lag in enumerate(lags) if lag != 0]
+        assert set(lags) == {0, 5 * period_ns}  # on time, or exactly 5 periods late
+        assert late == list(range(late[0], late[-1] + 1))  # one unbroken run: the fault
+        # the late run spans the 1 s fault less the 5 samples on their way when it starts:
+        # within the on-time ticks around it, which are more than a period apart when a late
+        # tick integrated several (+-1 period: where the fault's start and end fall)
+        expected_ns = 1_000_000_000 - 5 * period_ns
+        assert sent[late[-1]] - sent[late[0]] <= expected_ns + period_ns
+        assert sent[late[-1] + 1] - sent[late[0] - 1] >= expected_ns - period_ns
+        answers = nodes[1].answered - answered
+        assert answers >= 0.8 * len(late)  # the answers to the late samples went on
     finally:
         for n in [*nodes, watcher]:
             ex.remove_node(n)

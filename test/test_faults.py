@@ -111,6 +111,25 @@ def test_feedback_latency_delivers_each_sample_n_samples_late_with_its_own_stamp
     assert delivered == sorted(set(delivered))  # never out of order, never twice
 
 
+def test_latency_stays_n_periods_when_late_ticks_send_only_the_newest_sample():
+    """Real time: a late tick integrates several periods and sends only the newest sample;
+    the samples it measured but did not send still count, so 4 samples late is 4 periods."""
+    plant, inj = make([Fault("feedback_latency", start=0.0, duration=1.0, samples=4)])
+    lags = []
+    for tick in range(60):
+        steps = 3 if tick % 7 == 0 else 1  # every 7th tick is 2 periods late
+        for step in range(steps):
+            inj.before_period(plant)
+            plant.step(0.0, 0.0)
+            if step < steps - 1:
+                inj.observe(plant.feedback)
+        out = inj.deliver(plant.feedback)
+        if out is not None:
+            lags.append(plant.stamp_ns - out.stamp_ns)
+    assert len(lags) > 50
+    assert set(lags) == {4 * plant.period_ns}
+
+
 def test_a_tripped_amplifier_applies_zero_volts_until_reset():
     plant, inj = make([Fault("overcurrent_trip", start=0.005)])
     run(plant, inj, 20, (10.0, 10.0))
