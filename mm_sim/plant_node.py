@@ -32,6 +32,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -315,6 +316,9 @@ class PlantNode(Node):
             self.get_logger().warning(
                 f"fault {ev.index} {ev.fault.kind} {ev.event} at t={ev.stamp_ns * 1e-9:.3f} s"
             )
+            if ev.fault.kind == "payload_drop" and ev.event == "start":
+                # the parameter says the true payload: after a drop it is the dropped mass
+                self.set_parameters([Parameter("payload_mass", value=float(ev.fault.mass))])
         self._fault_pub.publish(arr)
 
     # --- commands ----------------------------------------------------------------------

@@ -211,6 +211,18 @@ def test_feedback_latency_in_lockstep_delays_the_answers_and_the_run_goes_on(tmp
     assert graph.tracking.supervisor.mode == OK
 
 
+def test_a_payload_drop_changes_the_true_mass_and_the_payload_parameter(tmp_path, namespace):
+    graph, listener = graph_for(
+        tmp_path, namespace, "- {t: 0.2, fault: payload_drop, mass: 0.5}\n", duration=0.5
+    )
+    plant = graph.plant
+    assert plant.get_parameter("payload_mass").value == pytest.approx(2.0)
+    run_to_end(graph)
+    assert plant.plant.ground_truth.payload_mass == pytest.approx(0.5, abs=1e-12)
+    assert plant.get_parameter("payload_mass").value == pytest.approx(0.5, abs=1e-12)
+    assert [e for _, e, _ in listener.faults] == ["start", "end"]  # instantaneous: 1 period
+
+
 def test_mm_arm_run_reports_every_fault_and_the_response(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
