@@ -67,6 +67,8 @@ from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
+# ~/state signals that are the command: 0 V while the supervisor has zeroed it
+ZEROED_SIGNALS = ("voltage", "voltage_unclamped")
 DEFAULT_MAX_FEEDBACK_AGE = 0.02  # s
 WALL_CLOCK_STAMPS = 3600 * 10**9  # ns: a delay beyond this means the stamps are plant time
 STATE_TOPIC = "~/state"
@@ -183,6 +185,17 @@ class ControllerNode(Node):
         self._pending_plan = None  # latched: no plan is followed until a reset
         self._set_plan(CubicPlan.hold(t, verdict.hold_angle))
         self._publish_safety(verdict, stamp_ns, "trip")
+
+    @property
+    def last_command(self) -> float:
+        """The voltage this node sent last [V] (0 V while zeroed, the held one for a rejected
+        sample): what the amplifier was told, not what the law computed."""
+        return self._command.data
+
+    @property
+    def last_state(self) -> JointState:
+        """The last ``~/state`` message published (read it, do not keep or change it)."""
+        return self._state_msg
 
     def reset_supervisor(self) -> str:
         """Clear a latched trip: the link holds where it was last measured."""
@@ -335,6 +348,11 @@ class ControllerNode(Node):
             )
             volts = 0.0
         names, values = self.state_signals()
+        if names and verdict.mode == ZEROED:  # the law is not run: say what goes out
+            values = [
+                t if n == "t" else 0.0 if n in ZEROED_SIGNALS else v
+                for n, v in zip(names, values, strict=True)
+            ]
         if names:
             names, values = [*names, "safety_mode"], [*values, verdict.mode]
             state = self._state_msg

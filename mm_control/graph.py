@@ -31,7 +31,7 @@ from mm_control.planner_node import PlannerNode
 from mm_control.scenarios import Scenario
 from mm_control.tracking_node import TrackingNode
 from mm_msgs_py import topics
-from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp
+from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp, stamp_to_ns
 from mm_msgs_py.qos import qos_for
 from mm_sim.plant import JointPlant
 from mm_sim.plant_node import PlantNode
@@ -39,6 +39,7 @@ from mm_sim.plant_node import PlantNode
 GOAL_LEAD = 0.05  # s of plant time between sending a goal and its start
 PUMP_PERIOD = 0.02  # s wall between reads of a pumped node (the recorder's queues hold 1 s)
 EXECUTORS = ("events", "single")
+TRACKING_ROW = ("reference", "mass_estimate")  # the tracking ~/state signals a run keeps
 
 
 def make_executor(kind: str) -> Executor:
@@ -131,7 +132,8 @@ class LockstepGraph:
         self._resets = sorted(scenario.resets)
         self._expected_plans = 1  # the planner's hold plan, made on the first feedback
         self._truth: list[tuple] = []
-        self._tracking_rows: dict[int, tuple[float, float]] = {}
+        self._tracking_rows: dict[int, tuple[float, float, float, float]] = {}
+        self._state_index: list[int] | None = None
         self.plant.on_sample = self._on_sample
         self.wall_time = 0.0
 
@@ -180,13 +182,19 @@ class LockstepGraph:
                 g.nut_rate,
             )
         )
-        state = self.tracking.law.state  # after its answer to the previous sample
-        if state is not None:
-            self._tracking_rows[round(state.t * 1e9)] = (
-                state.reference,
-                state.mass_estimate,
-                state.voltage,
-                self.balancing.law.state.voltage if self.balancing.law.state else 0.0,
+        # What the controllers said about the previous sample: the tracking ~/state and both
+        # commands as sent (0 V when a supervisor zeroed them, not the law's last output).
+        state = self.tracking.last_state
+        if state.name:
+            if self._state_index is None:
+                self._state_index = [list(state.name).index(n) for n in TRACKING_ROW]
+            values = state.position
+            ref, mass = (values[i] for i in self._state_index)
+            self._tracking_rows[stamp_to_ns(state.header.stamp)] = (
+                ref,
+                mass,
+                self.tracking.last_command,
+                self.balancing.last_command,
             )
         # Sample k is held back until every plan asked for is out and in place, so a plan
         # (and its recording) lands at the same sample in every run: lockstep determinism.

@@ -133,6 +133,10 @@ def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):
     assert 0.39 <= t_trip <= 0.45  # the 0.1 s window after the count froze
     later = r.t > t_trip + 0.002
     assert np.all(r.voltages[later] == 0.0)  # micro and macro commands are 0 V
+    for node in (tracking, graph.balancing):  # ... and ~/state says so, not the law's last
+        state = dict(zip(node._state_msg.name, node._state_msg.position, strict=True))
+        assert state["safety_mode"] == 2 and state["voltage"] == 0.0
+        assert state["t"] == pytest.approx(graph.plant.plant.time, abs=0.003)  # the last sample
 
 
 def test_an_amplifier_trip_holds_until_the_reset_service_is_called(tmp_path, namespace, executor):
