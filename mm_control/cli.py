@@ -122,7 +122,11 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
     if args.realtime:
         from mm_control.realtime import run_realtime
 
-        bag = run_realtime(spec, out_dir, record=not args.no_record)
+        try:
+            bag = run_realtime(spec, out_dir, record=not args.no_record)
+        except RuntimeError as err:  # a node that failed: its log says why
+            print(f"mm_arm run --realtime: {err}", file=sys.stderr)
+            return 1
     else:
         if (out_dir / "bag").exists():
             print(f"mm_arm run: {out_dir / 'bag'} exists; choose another -o", file=sys.stderr)

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from mm_control.scenario_file import ScenarioSpec
 
 STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
@@ -80,7 +82,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         # (a backlog after a stall is not answered: see ControllerNode._stale)
         args = _ros_args({"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE}, spec.controller_config)
         procs.append(_spawn(module, args, out_dir))
-    plant = _spawn("mm_sim.plant_node", _ros_args(plant_params), out_dir)
+    # A parameter file, not -p: a value such as the faults list may span lines, and rcl's
+    # command-line parser refuses that.
+    plant_file = out_dir / "plant_params.yaml"
+    plant_file.write_text(yaml.safe_dump({"/**": {"ros__parameters": plant_params}}))
+    plant = _spawn("mm_sim.plant_node", _ros_args({}, plant_file), out_dir)
     rclpy.init()
     try:
         driver = ScenarioDriver()
@@ -142,6 +148,10 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         sys.stderr.write("\n")
         listener.destroy_node()
         driver.destroy_node()
+        if plant.returncode != 0:
+            log = (out_dir / "plant_node.log").read_text(errors="replace").strip()
+            tail = "\n".join(log.splitlines()[-15:])
+            raise RuntimeError(f"mm_plant exited with code {plant.returncode}:\n{tail}")
     finally:
         rclpy.try_shutdown()
         for proc in [plant, *procs]:

@@ -5,9 +5,10 @@ The sample grid is the ground truth's stamps. Unstamped topics (Float64) are put
 time: each sample gets the last message logged at or before its stamp (exact in lockstep, where
 the recorder logs at the sample's sim time; about one period late in real time). The reference
 phi_d is the tracking state's ``reference`` (the plan sampled at the sample, by the controller)
-or, without it, the recorded plans sampled at the sample times. Payload changes are the samples
-at which the ground truth's mass differs from the previous sample's (a change takes effect from
-the period that ends there, so it is detected within one period of the request).
+at each sample it answered; at a sample it did not (lost, delayed or implausible feedback) and
+without tracking states, the recorded plans sampled at the sample times. Payload changes are
+the samples at which the ground truth's mass differs from the previous sample's (a change takes
+effect from the period that ends there, so it is detected within one period of the request).
 """
 
 from __future__ import annotations
@@ -73,6 +74,37 @@ def _on_grid(grid_ns: np.ndarray, series: Series, column: str) -> np.ndarray:
     return out
 
 
+def _at_stamps(grid_ns: np.ndarray, series: Series, column: str) -> np.ndarray:
+    """The column at each grid stamp that has a message with exactly that stamp, else NaN."""
+    out = np.full(len(grid_ns), np.nan)
+    if column not in series or len(series) == 0:
+        return out
+    order = np.argsort(series.ns, kind="stable")
+    ns, values = series.ns[order], series[column][order]
+    idx = np.clip(np.searchsorted(ns, grid_ns, side="left"), 0, len(ns) - 1)
+    hit = ns[idx] == grid_ns
+    out[hit] = values[idx[hit]]
+    return out
+
+
+def _reference(grid_ns: np.ndarray, t: np.ndarray, run: RunData, phi: np.ndarray) -> np.ndarray:
+    """phi_d on the grid: the tracking controller's own reference at every sample it answered;
+    at a sample it never saw (lost or delayed feedback) or did not show its law (implausible
+    feedback), the plan in force then, or, with its supervisor tripped, the reference it
+    held. Without tracking states, the recorded plans."""
+    answered = _at_stamps(grid_ns, run.tracking_state, "reference")
+    from_plans = _reference_from_plans(t, run.plans, phi)
+    if not np.any(np.isfinite(answered)):
+        return from_plans
+    missing = ~np.isfinite(answered)
+    mode = _on_grid(grid_ns, run.tracking_state, "safety_mode")
+    tripped = missing & np.isfinite(mode) & (mode != 0)
+    held = _on_grid(grid_ns, run.tracking_state, "reference")
+    ref = np.where(missing, from_plans, answered)
+    ref[tripped] = held[tripped]
+    return ref
+
+
 def _first_available(*arrays: np.ndarray) -> np.ndarray:
     for a in arrays:
         if np.any(np.isfinite(a)):
@@ -101,9 +133,7 @@ def signals(run: RunData, config: AnalysisConfig | None = None) -> Signals:
     t = tr.t
     n = len(t)
     phi = tr["link_angle"]
-    ref = _on_grid(grid, run.tracking_state, "reference")
-    if not np.any(np.isfinite(ref)):
-        ref = _reference_from_plans(t, run.plans, phi)
+    ref = _reference(grid, t, run, phi)
     m_hat = _first_available(
         _on_grid(grid, run.mass_estimate, "data"),
         _on_grid(grid, run.tracking_state, "mass_estimate"),

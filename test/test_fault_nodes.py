@@ -273,6 +273,43 @@ def test_mm_arm_run_reports_every_fault_and_the_response(tmp_path):
     assert report["diagnostics"]["mm_plant: micro amplifier"]["tripped"] == "False"
 
 
+def test_the_analysis_measures_lost_samples_against_the_plan_in_force(tmp_path):
+    """With all feedback lost mid-move the controller answers nothing (no ~/state): the error
+    there is phi against the plan the controller follows, not against its last reference."""
+    from mm_control import analysis
+    from mm_control.run_signals import signals
+
+    scenario = tmp_path / "loss.yaml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            name: loss_mid_move
+            duration: 2.5
+            plant: {payload_mass: 1.0, initial_link_angle_deg: 45, initial_nut_position: balance}
+            events:
+              - {t: 0.5, goal_deg: 100, duration: 1.2}
+              - {t: 0.8, fault: feedback_loss, probability: 1.0, duration: 0.3}
+            """
+        )
+    )
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "mm_control.cli", "run", str(scenario), "-o", str(out)]
+    proc = subprocess.run([*cmd, "--no-plots"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = analysis.load_run(out / "bag")
+    sig = signals(run)
+    lost = (sig.t > 0.801) & (sig.t < 1.099)
+    moves = [p for p in run.plans if p.is_move]
+    assert len(moves) == 1 and lost.sum() > 250
+    plan = moves[0].plan()
+    expected = np.array([plan.sample(x).pos for x in sig.t[lost]])
+    assert np.max(np.abs(sig.phi_d[lost] - expected)) < 1e-12
+    (fault,) = analysis.analyze(run).faults
+    true_max = np.max(np.abs(sig.phi[lost] - expected)) / DEG
+    assert 0.1 < true_max < 5.0  # the arm runs on the held commands, a few degrees off
+    assert fault.max_abs_error_during_deg == pytest.approx(true_max, abs=0.05)
+
+
 def test_a_goal_is_refused_while_the_supervisor_holds_the_arm(tmp_path, namespace):
     graph, _ = graph_for(
         tmp_path,
