@@ -10,7 +10,8 @@ glitch: one period; a fault to the end of the run: to the last sample), the larg
 followed), the largest in the ``AFTER`` s that follow, the time from the end of the window
 until the error is back within ``band`` for good (``RECOVERY_HOLD`` s at least, or to the end of
 the run; 0 if it never left), and the supervisors' first trip in the window or the ``AFTER`` s
-that follow (mode, reason, delay after the start).
+that follow (mode, reason, delay after the start) that no later fault started before. An
+over-current trip's window lasts until its amplifier is reset (the plant ends it then).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 
 AFTER = 1.0  # s after a fault's window in which its aftermath is looked at
 RECOVERY_HOLD = 0.2  # s the error must stay in the band to count as recovered
-ONE_SHOT = ("overcurrent_trip", "payload_drop", "encoder_glitch")
+ONE_SHOT = ("payload_drop", "encoder_glitch")  # (a trip lasts until its amplifier reset)
 
 
 @dataclass(frozen=True)
@@ -118,18 +119,21 @@ def fault_responses(
     last = float(t[-1]) if len(t) else 0.0
     abs_err = np.abs(error)
     trips = sorted((s for s in safety if s.event == "trip"), key=lambda s: s.t)
+    windows = {f.index: min(_window_end(f, period), last) for f in faults}
+    cause = {}  # a trip is the answer to the latest fault started before it, if any
+    for trip in trips:
+        candidates = [
+            f for f in faults if f.start - 1e-12 <= trip.t <= windows[f.index] + AFTER + 1e-12
+        ]
+        if candidates:
+            cause[id(trip)] = max(candidates, key=lambda f: (f.start, f.index)).index
     for f in faults:
-        end = f.end
-        if f.kind in ONE_SHOT and (f.kind != "encoder_glitch" or not math.isfinite(end)):
-            end = f.start + period
-        end = min(end, last)
+        end = windows[f.index]
         during = (t >= f.start - 1e-12) & (t <= end + 1e-12)
         if not during.any() and t[-1] >= f.start:  # real time: not every sample is published
             during = t == t[np.searchsorted(t, f.start - 1e-12)]  # the first one after start
         after = (t > end) & (t <= end + AFTER)
-        verdict = next(
-            (s for s in trips if f.start - 1e-12 <= s.t <= end + AFTER), None
-        )  # a trip in the window or the second after it
+        verdict = next((s for s in trips if cause.get(id(s)) == f.index), None)
         out.append(
             FaultResponse(
                 index=f.index,
@@ -150,6 +154,12 @@ def fault_responses(
             )
         )
     return out
+
+
+def _window_end(f: FaultRecord, period: float) -> float:
+    if f.kind in ONE_SHOT and (f.kind != "encoder_glitch" or not math.isfinite(f.end)):
+        return f.start + period
+    return f.end
 
 
 def _recovery(t: np.ndarray, abs_err: np.ndarray, end: float, band: float) -> float | None:
@@ -180,8 +190,12 @@ def format_fault_responses(responses: Sequence[FaultResponse]) -> list[str]:
             if r.supervisor_delay is not None
             else "supervisor: no trip"
         )
+        during, after = (
+            "-" if math.isnan(x) else f"{x:.3f}"  # (a window past the end of the run)
+            for x in (r.max_abs_error_during_deg, r.max_abs_error_after_deg)
+        )
         lines.append(
             f"  {r.index} {r.kind} [{r.start:.3f} .. {r.end:.3f} s] ({params}): "
-            f"{r.max_abs_error_during_deg:.3f} / {r.max_abs_error_after_deg:.3f} deg, {rec}, {sup}"
+            f"{during} / {after} deg, {rec}, {sup}"
         )
     return lines

@@ -18,11 +18,11 @@
 | feedback_latency  | each sample arrives ``samples`` samples late (with its own stamp)      |
 | payload_drop      | the payload becomes ``mass`` [kg] at ``start`` (it slips off)          |
 
-A duration of 0 means "to the end of the run" (a glitch: one sample; a trip and a drop are
-instantaneous). Sensor faults change only what ``motors/feedback`` carries: ground truth stays
-true. The extra noise and the losses draw from their own generator (seeded from the plant's
-seed and the fault's index), so adding a fault does not change the sensor noise stream, and
-the same seed gives the same faults.
+A duration of 0 means "to the end of the run" (a glitch: one sample; a drop is instantaneous;
+a trip is given with duration 0 and lasts until its amplifier is reset). Sensor faults change
+only what ``motors/feedback`` carries: ground truth stays true. The extra noise and the losses
+draw from their own generator (seeded from the plant's seed and the fault's index), so adding a
+fault does not change the sensor noise stream, and the same seed gives the same faults.
 """
 
 from __future__ import annotations
@@ -170,6 +170,7 @@ class FaultInjector:
         self._state: list[str] = []  # pending | active | ended
         self._live: list[int] = []  # indices not ended yet: the per-sample work is over them
         self._frozen: dict[int, int] = {}  # dropout index -> frozen counts
+        self._tripped: set[int] = set()  # overcurrent faults that have tripped their bridge
         self._history: deque[MotorFeedback] = deque(maxlen=MAX_LATENCY + 1)
         self._last_delivered = -1
         self.events: list[FaultEvent] = []  # not yet reported (the node drains them)
@@ -199,8 +200,9 @@ class FaultInjector:
         end = fault.end
         if fault.kind == "encoder_glitch" and fault.duration == 0.0:
             end = fault.start + self.period
-        if fault.kind in INSTANT_KINDS:
+        if fault.kind == "payload_drop":
             end = fault.start + 0.5 * self.period  # concerns one period / sample
+        # (an overcurrent trip has no end in time: it lasts until its amplifier is reset)
         eps = 1e-9 * self.period
         return fault.start - eps, end - eps
 
@@ -212,10 +214,13 @@ class FaultInjector:
                 self._state[i] = state = "active"
                 self.events.append(FaultEvent(i, fault, "start", stamp_ns))
             if state == "active" and t >= end:
-                self._state[i] = "ended"
-                self._live.remove(i)
-                self._frozen.pop(i, None)
-                self.events.append(FaultEvent(i, fault, "end", stamp_ns))
+                self._end(i, fault, stamp_ns)
+
+    def _end(self, i: int, fault: Fault, stamp_ns: int) -> None:
+        self._state[i] = "ended"
+        self._live.remove(i)
+        self._frozen.pop(i, None)
+        self.events.append(FaultEvent(i, fault, "end", stamp_ns))
 
     # --- plant side ------------------------------------------------------------------------
     def before_period(self, plant: JointPlant) -> None:
@@ -224,14 +229,18 @@ class FaultInjector:
             return
         self._update_states(plant.time, plant.stamp_ns)
         locked = [False, False]
-        for i in self._live:
+        for i in list(self._live):  # (a reset trip ends here)
             fault = self.faults[i]
             if self._state[i] != "active":
                 continue
             motor = MOTORS.index(fault.motor)
             if fault.kind == "overcurrent_trip":
                 amp = plant.micro_amplifier if motor == 0 else plant.macro_amplifier
-                amp.trip(f"injected over-current at t={fault.start:g} s")
+                if i not in self._tripped:
+                    amp.trip(f"injected over-current at t={fault.start:g} s")
+                    self._tripped.add(i)
+                elif not amp.status.tripped:  # reset since the last period: the fault ends
+                    self._end(i, fault, plant.stamp_ns)
             elif fault.kind == "payload_drop" and plant.payload_mass != fault.mass:
                 plant.set_payload_mass(fault.mass)
             elif fault.kind == "stuck_motor":

@@ -271,3 +271,31 @@ def test_fault_responses_measure_the_error_the_recovery_and_the_verdict():
     assert (r0.supervisor_mode, r0.supervisor_delay) == ("stopping", pytest.approx(0.2))
     assert r1.end == pytest.approx(3.001)  # instantaneous: one period
     assert r1.recovery_time == 0.0 and r1.supervisor_mode == "ok"  # the trip was before it
+
+
+def test_a_trip_is_the_answer_to_the_latest_fault_started_before_it():
+    """A fault ended 0.5 s before another one starts does not get the other one's trip."""
+    from mm_control.fault_report import FaultRecord, SafetyRecord, fault_responses
+
+    t = np.arange(0, 3.0, 0.001)
+    faults = [
+        FaultRecord(0, "back_emf_noise", 0.3, 0.5, {}),
+        FaultRecord(1, "encoder_dropout", 1.0, 1.3, {}),
+    ]
+    safety = [SafetyRecord("mm_tracking_controller", 1.1, "zeroed", "trip", "encoder dead")]
+    r0, r1 = fault_responses(t, np.zeros_like(t), faults, safety, 0.001, 0.5 * DEG)
+    assert r0.supervisor_mode == "ok" and r0.supervisor_delay is None
+    assert (r1.supervisor_mode, r1.supervisor_delay) == ("zeroed", pytest.approx(0.1))
+
+
+def test_an_injected_trip_lasts_until_its_amplifier_is_reset():
+    plant, inj = make([Fault("overcurrent_trip", start=0.005, motor="macro")])
+    run(plant, inj, 30, (5.0, 5.0))
+    assert [e.event for e in inj.drain_events()] == ["start"]  # still tripped: no end
+    assert plant.macro_amplifier.reset()
+    reset_at = plant.stamp_ns
+    run(plant, inj, 2, (5.0, 5.0))
+    (end,) = inj.drain_events()
+    assert end.event == "end" and end.stamp_ns == reset_at  # the first period after the reset
+    assert plant.ground_truth.macro_voltage_applied > 1.0  # driving again, not re-tripped
+    assert inj.active == []

@@ -1,0 +1,71 @@
+"""`mm_arm run SCENARIO --realtime`: the scenario's nodes as separate processes on the wall
+clock, with a fault from the scenario, recorded and analysed like a lockstep run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+
+def run_cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "mm_control.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
+    scenario = tmp_path / "rt_fault.yaml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            name: rt_fault
+            duration: 3.0
+            plant: {payload_mass: 1.0, initial_link_angle_deg: 60, initial_nut_position: balance,
+                    control_period: 0.002}
+            events:
+              - {t: 0.5, goal_deg: 110, duration: 1.5}
+              - {t: 1.0, fault: encoder_glitch, motor: micro, counts: 150, duration: 0.05}
+            """
+        )
+    )
+    out = tmp_path / "run"
+    proc = run_cli("run", str(scenario), "--realtime", "-o", str(out), "--no-plots")
+    assert proc.returncode == 0, proc.stderr[-3000:] + (out / "plant_node.log").read_text()
+    report = json.loads((out / "report.json").read_text())
+    (fault,) = report["faults"]
+    assert fault["kind"] == "encoder_glitch" and fault["counts"] == 150
+    assert fault["start"] == pytest.approx(1.0)
+    # a 150-count jump in 2 ms is implausible (far beyond max_motor_speed): rejected, so the
+    # link does not follow it (150 counts would be 0.26 deg of link angle)
+    assert fault["max_abs_error_during_deg"] < 5.0
+    (move,) = report["moves"]
+    assert move["to_deg"] == pytest.approx(110.0)
+    assert abs(move["error_at_end_deg"]) < 1.0  # real time on a shared machine: loose
+
+
+def test_a_realtime_run_whose_plant_fails_says_so(tmp_path: Path):
+    scenario = tmp_path / "rt_bad.yaml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            name: rt_bad
+            duration: 1.0
+            plant: {payload_mass: 1.0, control_period: 0.002, watchdog_timeout: -1.0}
+            events: []
+            """
+        )
+    )
+    out = tmp_path / "run"
+    proc = run_cli("run", str(scenario), "--realtime", "-o", str(out), "--no-plots")
+    assert proc.returncode in (1, 2), proc.stdout[-2000:]
+    assert "watchdog_timeout" in proc.stderr
