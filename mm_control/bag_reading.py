@@ -36,6 +36,7 @@ from mm_control.run_data import (
     PlanRecord,
     RunData,
     Series,
+    counted_from,
 )
 from mm_msgs_py import topics
 from mm_msgs_py.messages import (
@@ -397,7 +398,9 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
     for rel in (topics.MOTOR_FEEDBACK, TRACKING_STATE, BALANCING_STATE):
         if not counts.get(rel):
             notes.append(f"no {rel} messages{consequence.get(rel, '')}")
-    return RunData(
+    # real time: count from the plant's t = 0 (its timing status says where that is)
+    origin_ns = int(diag.last.get("mm_plant: timing", {}).get("time_origin_ns", 0))
+    run = RunData(
         source=str(path),
         namespace=ns or "/",
         truth=truth,
@@ -417,6 +420,7 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
         faults=faults,
         safety=safety,
     )
+    return counted_from(run, origin_ns)
 
 
 def _duration_quantized(seconds: float) -> float:

@@ -24,7 +24,7 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -46,8 +46,10 @@ from mm_msgs_py.messages import (
     stamp_to_ns,
 )
 from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.parameters import declare_config, read_config
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
+from mm_msgs_py.validation import ParameterError
 
 
 def plan_to_knots(plan: CubicPlan) -> TrajectoryKnots:
@@ -73,24 +75,21 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_planner", **kwargs)
-        deg = ParameterDescriptor(description="link range a plan must stay in [rad]")
-        limits = PlannerLimits()
-        self.declare_parameter("min_angle", limits.min_angle, deg)
-        self.declare_parameter("max_angle", limits.max_angle, deg)
+        # typed and range-checked by PlannerLimits (a whole number for a float is fine)
+        declare_config(self, PlannerLimits())
         self.declare_parameter(
-            "max_speed",
-            limits.max_speed,
-            ParameterDescriptor(description="fastest link speed a plan may ask for [rad/s]"),
+            "counts_per_turn",
+            512,
+            ParameterDescriptor(description="encoder counts per motor turn", dynamic_typing=True),
         )
-        self.declare_parameter("counts_per_turn", 512)
-        self.limits = PlannerLimits(
-            min_angle=float(self.get_parameter("min_angle").value),
-            max_angle=float(self.get_parameter("max_angle").value),
-            max_speed=float(self.get_parameter("max_speed").value),
-        )
-        self._transmission = Transmission(
-            counts_per_turn=self.get_parameter("counts_per_turn").value
-        )
+        try:
+            self.limits = read_config(self, PlannerLimits())
+            self._transmission = Transmission(
+                counts_per_turn=self.get_parameter("counts_per_turn").value
+            )
+        except PlanningError as err:  # (the limits' consistency: min below max)
+            raise ParameterError(str(err)) from None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.plan: CubicPlan | None = None
         self.plans_published = 0
         self.rejected: list[str] = []
@@ -116,6 +115,15 @@ class PlannerNode(Node):
             self._on_safety,
             qos_for(topics.TRACKING_SAFETY),
         )
+
+    def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
+        for change in changes:
+            if change.name != "use_sim_time":
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{change.name} is read-only at run time (restart the node)",
+                )
+        return SetParametersResult(successful=True)
 
     def _on_safety(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

@@ -6,7 +6,7 @@ run (``bag_reading.run_from_result``); with the topics and constants the analysi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -138,3 +138,36 @@ class RunData:
     @property
     def message_total(self) -> int:
         return sum(self.message_counts.values())
+
+
+def _shifted(series: Series, origin_ns: int) -> Series:
+    if not len(series):
+        return series
+    return Series(series.ns - origin_ns, series.log_ns - origin_ns, series.columns)
+
+
+def counted_from(run: RunData, origin_ns: int) -> RunData:
+    """The same run with every time counted from ``origin_ns`` [node clock ns]: a real-time
+    run's stamps are the plant node's clock, and ``origin_ns`` is its plant time 0 (lockstep
+    stamps are plant time already: 0)."""
+    if origin_ns == 0:
+        return run
+    dt = origin_ns * 1e-9
+    return replace(
+        run,
+        truth=_shifted(run.truth, origin_ns),
+        feedback=_shifted(run.feedback, origin_ns),
+        micro_command=_shifted(run.micro_command, origin_ns),
+        macro_command=_shifted(run.macro_command, origin_ns),
+        mass_estimate=_shifted(run.mass_estimate, origin_ns),
+        tracking_state=_shifted(run.tracking_state, origin_ns),
+        balancing_state=_shifted(run.balancing_state, origin_ns),
+        goals=[replace(g, t=g.t - dt) for g in run.goals],
+        plans=[
+            PlanRecord(p.t - dt, replace(p.knots, start_ns=p.knots.start_ns - origin_ns))
+            for p in run.plans
+        ],
+        payload_changes=[replace(c, t=c.t - dt) for c in run.payload_changes],
+        faults=[replace(f, start=f.start - dt, end=f.end - dt) for f in run.faults],
+        safety=[replace(s, t=s.t - dt) for s in run.safety],
+    )

@@ -53,6 +53,7 @@ def _let_rclpy_shut_down(signum: int, frame: Any) -> None:
 
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
@@ -68,6 +69,14 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     code = EXIT_OK
     try:
         rclpy.init(args=list(args) if args is not None else None)
+    except Exception as err:  # rcl could not parse the command line: nothing has started
+        print(
+            f"[mm_arm] cannot start: {type(err).__name__}: {err} (check the --ros-args; a -p "
+            "value must be one line of YAML: give lists and mappings in a --params-file)",
+            file=sys.stderr,
+        )
+        return EXIT_CONFIG_ERROR
+    try:
         _RCLPY_UP[0] = True
         node = node_factory()
         # What exists now lives as long as the node: keep it out of the collector's way (full
@@ -78,7 +87,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
-    except ParameterError as err:
+    except (ParameterError, ParameterException) as err:  # (rclpy's: a value of another type)
         print(f"[mm_arm] configuration error: {err}", file=sys.stderr)
         code = EXIT_CONFIG_ERROR
     except PeerTimeoutError as err:

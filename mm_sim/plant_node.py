@@ -12,7 +12,11 @@ lockstep  The plant owns time (from 0). Sample k goes out; the plant waits for o
           the node fails with an error naming the silent topic(s).
 realtime  A wall-clock timer steps the plant; the last command is held (zero-order hold); a
           period without a new command counts as late; after ``watchdog_timeout`` without any
-          command both amplifiers are zeroed until commands return.
+          command both amplifiers are zeroed until commands return. Plant time k T is wall time
+          w_k = (start) + k T: a late tick that catches up integrates each period k -> k+1
+          with the commands received by w_(k+1) and decides the watchdog there, as a tick on
+          time would have (a stalled plant process does not apply a command to the time it
+          missed).
 
 Faults (``mm_sim.faults``) come from the ``faults`` parameter (scheduled, YAML list) or, at run
 time, from setting ``inject_fault`` (one YAML mapping; it starts now unless it says later).
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -51,6 +56,7 @@ from mm_sim.plant import JointPlant
 MODES = ("lockstep", "realtime")
 DIAGNOSTICS_PERIOD = 0.1  # s of plant time
 MAX_CATCHUP = 20  # realtime: most periods integrated in one late tick
+COMMAND_HISTORY = 256  # realtime: commands kept per motor (one a period) for a catch-up
 LOST_BURST = 100  # lockstep: lost samples skipped in one callback before yielding
 
 # name: (default, description). Ranges come from the dataclass declarations.
@@ -202,6 +208,9 @@ class PlantNode(Node):
         self._macro: float | None = None
         self._held = [0.0, 0.0]  # last commands (realtime zero-order hold)
         self._last_command_wall = [time.monotonic()] * 2
+        # realtime: (wall arrival, volts) of each motor's recent commands, oldest first; the
+        # first one is in force at the wall time of the last period integrated
+        self._commands = [self._command_history(t) for t in self._last_command_wall]
         self.late_commands = [0, 0]
         self.watchdog_trips = 0
         self._watchdog_active = False
@@ -329,7 +338,7 @@ class PlantNode(Node):
         self._on_command(1, msg.data)
 
     def _on_command(self, motor: int, volts: float) -> None:
-        self._last_command_wall[motor] = time.monotonic()
+        arrived = self._last_command_wall[motor] = time.monotonic()
         if not abs(volts) <= self.params.amplifier.max_voltage:  # also NaN
             # the amplifier applies 0 V (NaN/inf) or clamps, and counts it in diagnostics;
             # the log says so once per burst
@@ -340,6 +349,7 @@ class PlantNode(Node):
             )
         if self.mode == "realtime":
             self._held[motor] = volts
+            self._commands[motor].append((arrived, volts))
             return
         if not self.started or self.finished:
             return
@@ -400,6 +410,8 @@ class PlantNode(Node):
                     self._rt_start_wall = now
                     self._rt_start_ns = self.get_clock().now().nanoseconds
                     self._last_command_wall = [now, now]
+                    # the commands held at sample 0 count as received then
+                    self._commands = [self._command_history(now, v) for v in self._held]
                     self._rt_timer = self.create_timer(
                         self.params.control_period, self._realtime_tick
                     )
@@ -441,8 +453,14 @@ class PlantNode(Node):
     # --- realtime ----------------------------------------------------------------------
     def _realtime_tick(self) -> None:
         """Catch up with the wall clock: every period due since the last tick is integrated
-        with the held commands (a late tick does not slow plant time down); only the newest
-        sample is published. More than MAX_CATCHUP periods behind counts as an overrun."""
+        (a late tick does not slow plant time down); only the newest sample is published.
+        More than MAX_CATCHUP periods behind counts as an overrun.
+
+        Each period k -> k+1 gets the commands in force at its wall time w_(k+1) (the time
+        of the tick that would have integrated it), and the watchdog is decided there: in a
+        catch-up after a stall of this process, commands that arrived after w_(k+1) do not
+        reach back to period k. The newest period of a tick on time takes the commands
+        received by now, as a single-period tick always has."""
         if self.finished:
             return
         now = time.monotonic()
@@ -450,34 +468,54 @@ class PlantNode(Node):
         due = math.floor((now - self._rt_start_wall) / period) - self.plant.step_index
         if due <= 0:
             return
-        if due > MAX_CATCHUP:
+        behind = due > MAX_CATCHUP
+        if behind:
             self.overruns += 1
             self.get_logger().warning(
                 f"real time overrun: {due} periods behind", throttle_duration_sec=5.0
             )
             due = MAX_CATCHUP
-        stale = [now - t > self._watchdog_timeout for t in self._last_command_wall]
         for motor in (0, 1):
             if now - self._last_command_wall[motor] > period * 1.5:
                 self.late_commands[motor] += 1
-        if any(stale):
-            if not self._watchdog_active:
-                self._watchdog_active = True
-                self.watchdog_trips += 1
-                self.get_logger().warning("watchdog: no commands, amplifiers zeroed")
-            v_m = v_M = 0.0
-        else:
-            if self._watchdog_active:
-                self._watchdog_active = False
-                self.get_logger().info("watchdog: commands back, amplifiers resume")
-            v_m, v_M = self._held
         for step in range(due):
-            self._advance(v_m, v_M)
+            if step == due - 1 and not behind:
+                wall = now
+            else:
+                wall = self._rt_start_wall + (self.plant.step_index + 1) * period
+            self._advance(*self._commands_in_force(wall))
             if self.finished:
                 return
             if step < due - 1:
                 self.faults.observe(self.plant.feedback)  # measured, never sent
         self._publish_sample()
+
+    @staticmethod
+    def _command_history(arrived: float, volts: float = 0.0) -> deque[tuple[float, float]]:
+        return deque([(arrived, volts)], maxlen=COMMAND_HISTORY)
+
+    def _commands_in_force(self, wall: float) -> tuple[float, float]:
+        """Realtime: the voltages for the period integrated at wall time ``wall`` (which only
+        increases from call to call): each motor's last command received by then, or 0 V on
+        both while the watchdog is active (either command older than the timeout there).
+        Commands older than the one in force are dropped. (Should more than COMMAND_HISTORY
+        commands have arrived since, the oldest kept one stands in, as fresh.)"""
+        micro, macro = self._commands
+        while len(micro) > 1 and micro[1][0] <= wall:
+            micro.popleft()
+        while len(macro) > 1 and macro[1][0] <= wall:
+            macro.popleft()
+        (t_m, v_m), (t_M, v_M) = micro[0], macro[0]
+        if wall - t_m > self._watchdog_timeout or wall - t_M > self._watchdog_timeout:
+            if not self._watchdog_active:
+                self._watchdog_active = True
+                self.watchdog_trips += 1
+                self.get_logger().warning("watchdog: no commands, amplifiers zeroed")
+            return 0.0, 0.0
+        if self._watchdog_active:
+            self._watchdog_active = False
+            self.get_logger().info("watchdog: commands back, amplifiers resume")
+        return v_m, v_M
 
     # --- shared ----------------------------------------------------------------------
     def _advance(self, v_m: float, v_M: float) -> None:

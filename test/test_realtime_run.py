@@ -43,13 +43,16 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
     assert proc.returncode == 0, proc.stderr[-3000:] + (out / "plant_node.log").read_text()
     report = json.loads((out / "report.json").read_text())
     (fault,) = report["faults"]
-    assert fault["kind"] == "encoder_glitch" and fault["counts"] == 150
-    assert fault["start"] == pytest.approx(1.0)
+    assert fault["kind"] == "encoder_glitch" and fault["parameters"]["counts"] == "150"
+    # times count from the plant's t = 0, as in lockstep (not the wall clock's epoch)
+    assert fault["start"] == pytest.approx(1.0, abs=0.0011)
+    assert fault["end"] == pytest.approx(1.05, abs=0.0011)
     # a 150-count jump in 2 ms is implausible (far beyond max_motor_speed): rejected, so the
     # link does not follow it (150 counts would be 0.26 deg of link angle)
     assert fault["max_abs_error_during_deg"] < 5.0
     (move,) = report["moves"]
     assert move["to_deg"] == pytest.approx(110.0)
+    assert move["start"] == pytest.approx(0.5, abs=0.05)  # the goal's time in the scenario
     assert abs(move["error_at_end_deg"]) < 1.0  # real time on a shared machine: loose
 
 

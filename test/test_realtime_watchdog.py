@@ -1,5 +1,7 @@
 """Real time, separate processes: a controller that is stopped trips the watchdog (both
-amplifiers zeroed); when it continues, the commands and the amplifiers come back."""
+amplifiers zeroed); when it continues, the commands and the amplifiers come back. In-process: a
+stall of the plant's own process is caught up period by period, each with the watchdog and the
+command of its own wall time."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -15,12 +18,15 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from ros_helpers import spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.messages import GroundTruth  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
+from mm_sim.plant_node import PlantNode  # noqa: E402
+from mm_sim.scripted_demo import ScriptedCommander  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 
@@ -99,3 +105,82 @@ def test_a_stopped_controller_trips_the_watchdog_and_its_return_clears_it(namesp
         watcher.destroy_node()
         ex.shutdown()
     assert codes == {"tracking": 0, "balancing": 0, "plant": 0}
+
+
+V_MICRO, V_MACRO = 5.0, 1.0  # within the current limits for the whole run (0 V in between)
+
+
+def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_period(
+    namespace, executor
+):
+    """The plant's process stalls 0.5 s (the executor is not spun: no tick, no command), then
+    commands come back before the plant has caught up. Plant time k T is wall time
+    w_k = start + k T: the periods whose w_(k+1) lies more than watchdog_timeout after the
+    stall began, and before it ended, had no command then and get 0 V on both amplifiers;
+    those before the stall and after the commands are back get the commands; one trip."""
+    period, timeout = 0.002, 0.05
+    plant = PlantNode(
+        namespace=namespace,
+        parameter_overrides=[
+            Parameter("mode", value="realtime"),
+            Parameter("control_period", value=period),
+            Parameter("watchdog_timeout", value=timeout),
+        ],
+    )
+    commander = ScriptedCommander(lambda t: (V_MICRO, V_MACRO), namespace=namespace)
+    periods: list[GroundTruth] = []  # every period integrated, catch-ups included
+    step = plant.plant.step
+
+    def recording_step(v_micro: float, v_macro: float) -> None:
+        step(v_micro, v_macro)
+        periods.append(plant.plant.ground_truth)
+
+    plant.plant.step = recording_step
+    executor.add_node(plant)
+    executor.add_node(commander)
+
+    def wall(g: GroundTruth) -> float:  # w_(k+1) of the period that ends at this sample
+        return plant._rt_start_wall + g.stamp_ns * 1e-9
+
+    def driven(g: GroundTruth) -> bool:
+        return all(
+            abs(v - want) <= 1e-9
+            for v, want in (
+                (g.micro_voltage_applied, V_MICRO),
+                (g.macro_voltage_applied, V_MACRO),
+                (g.micro_voltage_command, V_MICRO),
+                (g.macro_voltage_command, V_MACRO),
+            )
+        )
+
+    def steady() -> bool:  # the last 0.2 s of plant time had the commands applied
+        return len(periods) >= 100 and all(driven(g) for g in periods[-100:])
+
+    assert spin_until(executor, steady, 60.0), "the commands never drove the plant steadily"
+    trips_before, overruns_before = plant.watchdog_trips, plant.overruns
+    stall_start = time.monotonic()
+    time.sleep(0.5)  # the plant's process stalls: no tick runs and no command is taken in
+    stall_end = time.monotonic()
+    # then 0.2 s of plant time, from 0.1 s after the stall's end, with the commands applied
+    assert spin_until(
+        executor, lambda: steady() and wall(periods[-100]) >= stall_end + 0.1, 60.0
+    ), "the commands did not drive the plant again after the stall"
+
+    assert plant.overruns > overruns_before, "the stall was caught up (an overrun)"
+    stamps = [g.stamp_ns for g in periods]
+    assert stamps == [(k + 1) * 2_000_000 for k in range(len(stamps))], "every period, once"
+    before = [g for g in periods if stall_start - 0.2 <= wall(g) <= stall_start]
+    zeroed = [g for g in periods if stall_start + timeout + 2 * period <= wall(g) < stall_end]
+    after = periods[-100:]
+    assert len(before) >= 0.2 / period - 2
+    assert all(driven(g) for g in before), "before the stall the commands were applied"
+    # the stall less the watchdog timeout, every period of it, was integrated unpowered
+    assert len(zeroed) >= (0.5 - timeout - 2 * period) / period - 2
+    powered = [
+        (round(g.stamp_ns * 1e-6), g.micro_voltage_applied, g.macro_voltage_applied)
+        for g in zeroed
+        if abs(g.micro_voltage_applied) > 1e-9 or abs(g.macro_voltage_applied) > 1e-9
+    ]
+    assert not powered, f"{len(powered)} periods of the stall powered [ms, V, V]: {powered[:5]}"
+    assert all(driven(g) for g in after), "after the stall the commands were applied again"
+    assert plant.watchdog_trips == trips_before + 1, "the stall was one watchdog trip"
