@@ -29,6 +29,7 @@ amplifier stays off until ``~/reset_amplifier`` (std_srvs/Trigger) is called.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections import deque
 from collections.abc import Callable
@@ -58,6 +59,8 @@ DIAGNOSTICS_PERIOD = 0.1  # s of plant time
 MAX_CATCHUP = 20  # realtime: most periods integrated in one late tick
 COMMAND_HISTORY = 256  # realtime: commands kept per motor (one a period) for a catch-up
 LOST_BURST = 100  # lockstep: lost samples skipped in one callback before yielding
+BURST_LOG_INTERVAL = 0.2  # s wall: at most one logged burst of bad commands per motor
+MOTOR_NAMES = ("micro", "macro")
 
 # name: (default, description). Ranges come from the dataclass declarations.
 PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -87,6 +90,29 @@ RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}
 POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
 
 
+def typed_value(name: str, value: Any) -> Any:
+    """A parameter value in its declared type (an int for a float parameter is converted), or
+    a ParameterError naming the parameter, the value and what it should be."""
+    default, doc = PARAMETERS[name]
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ParameterError(
+                f"{name} must be a string ({doc}), got {type(value).__name__} {value!r}"
+            )
+        return value
+    whole = isinstance(default, int)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(
+            f"{name} must be {'a whole number' if whole else 'a number'} ({doc}), "
+            f"got {type(value).__name__} {value!r}"
+        )
+    if not whole:
+        return float(value)
+    if not math.isfinite(value) or int(value) != value:
+        raise ParameterError(f"{name} = {value!r} must be a whole number ({doc})")
+    return int(value)
+
+
 def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions]:
     """Build and validate the model's parameters from the node's parameter values."""
     for name in POSITIVE_WALL_TIMES:
@@ -107,6 +133,8 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
         raise ParameterError(f"mode = {values['mode']!r} is not one of {MODES}")
     if not isinstance(values["seed"], int) or isinstance(values["seed"], bool):
         raise ParameterError(f"seed = {values['seed']!r} must be an integer")
+    if values["seed"] < 0:
+        raise ParameterError(f"seed = {values['seed']!r} must be an integer >= 0")
     params = PlantParams(
         electrical_model=values["electrical_model"],
         control_period=float(values["control_period"]),
@@ -133,9 +161,11 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_plant", **kwargs)
-        for name, (default, doc) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
-        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        for name, (default, doc) in PARAMETERS.items():  # (types are checked here, not by
+            # rclpy: a whole number for a float is fine, a wrong type is named with its range)
+            descriptor = ParameterDescriptor(description=doc, dynamic_typing=True)
+            self.declare_parameter(name, default, descriptor)
+        values = {name: typed_value(name, self.get_parameter(name).value) for name in PARAMETERS}
         self.params, initial = plant_config(values)
         self.mode: str = values["mode"]
         self.duration: float = float(values["duration"])
@@ -212,6 +242,9 @@ class PlantNode(Node):
         # first one is in force at the wall time of the last period integrated
         self._commands = [self._command_history(t) for t in self._last_command_wall]
         self.late_commands = [0, 0]
+        self._burst: list[list[Any] | None] = [None, None]  # [kind, commands, logged]
+        self._burst_logged = [-math.inf, -math.inf]  # wall time of each motor's last burst log
+        self._bursts_unlogged = [0, 0]
         self.watchdog_trips = 0
         self._watchdog_active = False
         self.resends = 0
@@ -337,16 +370,46 @@ class PlantNode(Node):
     def _on_macro(self, msg: Float64) -> None:
         self._on_command(1, msg.data)
 
+    def _bad_command(self, motor: int, volts: float, now: float) -> None:
+        """Log a burst of invalid (NaN/inf) or clamped commands once, at its first command
+        (at most one burst start per motor and BURST_LOG_INTERVAL s; the rest are counted)."""
+        kind = "invalid" if not math.isfinite(volts) else "clamped"
+        burst = self._burst[motor]
+        if burst is not None and burst[0] == kind:
+            burst[1] += 1
+            return
+        if burst is not None:
+            self._end_burst(motor)
+        logged = now - self._burst_logged[motor] >= BURST_LOG_INTERVAL
+        self._burst[motor] = [kind, 1, logged]
+        if not logged:
+            self._bursts_unlogged[motor] += 1
+            return
+        self._burst_logged[motor] = now
+        unlogged, self._bursts_unlogged[motor] = self._bursts_unlogged[motor], 0
+        self.get_logger().warning(
+            f"{MOTOR_NAMES[motor]} command {volts!r} V: "
+            + ("0 V applied" if kind == "invalid" else "clamped to the supply")
+            + " (counted in plant/diagnostics)"
+            + (f"; {unlogged} short burst(s) before it not logged" if unlogged else "")
+        )
+
+    def _end_burst(self, motor: int) -> None:
+        kind, count, logged = self._burst[motor]
+        self._burst[motor] = None
+        if logged:
+            self.get_logger().info(
+                f"{MOTOR_NAMES[motor]} commands valid again after {count} {kind} one(s)"
+            )
+
     def _on_command(self, motor: int, volts: float) -> None:
         arrived = self._last_command_wall[motor] = time.monotonic()
         if not abs(volts) <= self.params.amplifier.max_voltage:  # also NaN
             # the amplifier applies 0 V (NaN/inf) or clamps, and counts it in diagnostics;
             # the log says so once per burst
-            self.get_logger().warning(
-                f"{('micro', 'macro')[motor]} command {volts!r} V: "
-                + ("0 V applied" if not math.isfinite(volts) else "clamped to the supply"),
-                throttle_duration_sec=1.0,
-            )
+            self._bad_command(motor, volts, arrived)
+        elif self._burst[motor] is not None:
+            self._end_burst(motor)
         if self.mode == "realtime":
             self._held[motor] = volts
             self._commands[motor].append((arrived, volts))
@@ -609,6 +672,8 @@ class PlantNode(Node):
                 "watchdog_active": self._watchdog_active,
                 "samples_published": self.samples_published,
                 "feedback_published": self.feedback_published,
+                # the node-clock time of plant t = 0 (0 in lockstep: stamps are plant time)
+                "time_origin_ns": self._rt_start_ns if self.mode == "realtime" else 0,
             },
         )
         active = self.faults.active

@@ -124,6 +124,29 @@ def test_bad_start_parameters_name_the_parameter(namespace, name, value, fragmen
         make_plant(namespace, **{name: value})
 
 
+def test_parameter_types_a_whole_number_is_a_float_and_a_wrong_type_is_named(namespace):
+    plant = make_plant(namespace, payload_mass=1, control_period=0.002)  # `payload_mass:=1`
+    assert plant.plant.payload_mass == 1.0 and isinstance(plant.plant.payload_mass, float)
+    res = plant.set_parameters([Parameter("payload_mass", value=2)])[0]  # ros2 param set .. 2
+    assert res.successful and plant.plant.payload_mass == 2.0
+    for bad in ("heavy", True):
+        res = plant.set_parameters([Parameter("payload_mass", value=bad)])[0]
+        assert not res.successful
+        assert (
+            "payload_mass" in res.reason and repr(bad) in res.reason and "[0.0, 5.0]" in res.reason
+        )
+        assert plant.plant.payload_mass == 2.0, "old value kept"
+    plant.destroy_node()
+    for name, value, fragment in [
+        ("payload_mass", "heavy", "payload_mass must be a number"),
+        ("seed", -3, "seed = -3 must be an integer >= 0"),
+        ("seed", 1.5, "seed = 1.5 must be a whole number"),
+        ("mode", 3, "mode must be a string"),
+    ]:
+        with pytest.raises(ParameterError, match=fragment):
+            make_plant(namespace, **{name: value})
+
+
 def test_realtime_mode_holds_commands_and_the_watchdog_zeroes_the_amplifiers(namespace, executor):
     plant = make_plant(namespace, mode="realtime", watchdog_timeout=0.05)
     commander = ScriptedCommander(lambda t: (2.0, 1.0), namespace=namespace)
@@ -139,6 +162,27 @@ def test_realtime_mode_holds_commands_and_the_watchdog_zeroes_the_amplifiers(nam
     truth = plant.plant.ground_truth
     assert plant.watchdog_trips == 1
     assert truth.micro_voltage_applied == 0.0 and truth.macro_voltage_applied == 0.0
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["-p", "control_period:=-1"], "control_period = -1.0 s is outside the valid range"),
+        (["-p", "payload_mass:=heavy"], "payload_mass must be a number"),
+        (["--bogus-flag"], "cannot start: UnknownROSArgsError"),
+        (["-p", "faults:=[{kind: x}]"], "give lists and mappings in a --params-file"),
+    ],
+)
+def test_a_bad_command_line_exits_2_with_the_reason(args, fragment):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mm_sim.plant_node", "--ros-args", *args],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
 
 
 def test_plant_process_with_a_bad_parameter_exits_2_naming_it():
@@ -173,3 +217,25 @@ def test_a_nan_command_applies_zero_volts_is_counted_and_the_run_goes_on(namespa
     assert plant.plant.micro_amplifier.status.invalid_commands == 1
     assert plant.plant.macro_amplifier.status.invalid_commands == 1
     assert plant.plant.micro_amplifier.status.clamped_commands == 49
+
+
+def test_each_burst_of_bad_commands_is_logged_once_per_motor(namespace, executor, capfd):
+    """A NaN burst on the micro and a clamped one on the macro, 20 ms of plant time apart:
+    one line each (and one when the micro's commands are valid again), not one per command."""
+    plant = make_plant(namespace, duration=0.2)
+
+    def profile(t: float) -> tuple[float, float]:
+        micro = float("nan") if 0.050 <= t < 0.080 else 1.0
+        macro = 100.0 if 0.100 <= t < 0.120 else 1.0
+        return micro, macro
+
+    commander = ScriptedCommander(profile, namespace=namespace)
+    executor.add_node(plant)
+    executor.add_node(commander)
+    assert spin_until(executor, lambda: plant.finished, 30.0)
+    err = capfd.readouterr().err
+    assert err.count("micro command nan V: 0 V applied") == 1
+    assert err.count("micro commands valid again after 30 invalid") == 1
+    assert err.count("macro command 100.0 V: clamped to the supply") == 1
+    assert plant.plant.micro_amplifier.status.invalid_commands == 30
+    assert plant.plant.macro_amplifier.status.clamped_commands == 20
