@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -259,6 +260,14 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
     if faults:
         plant["faults"] = yaml.safe_dump([dataclasses.asdict(f) for f in faults])
     overrides = _controller_overrides("controller", raw.get("controller"))
+    _check_controller(config_path, overrides, "controller")
+    if record.topic_regex:
+        try:
+            re.compile(record.topic_regex)
+        except re.error as err:
+            raise ScenarioError(
+                f"record.topic_regex = {record.topic_regex!r} is not a valid regex: {err}"
+            ) from None
     spec = ScenarioSpec(scenario, seed, config_path, plant, record, path, overrides)
     variants = []
     raw_variants = raw.get("variants") or []
@@ -268,17 +277,19 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         v = _keys(f"variants[{i}]", v, VARIANT_KEYS)
         if not isinstance(v.get("name"), str) or not v["name"]:
             raise ScenarioError(f"variants[{i}] needs a name")
-        variants.append(
-            dataclasses.replace(
-                spec,
-                scenario=dataclasses.replace(scenario, name=f"{scenario.name}_{v['name']}"),
-                controller_config=_resolve(v.get("controller_config", config), path),
-                controller_overrides={
-                    **overrides,
-                    **_controller_overrides(f"variants[{i}].controller", v.get("controller")),
-                },
-            )
+        variant = dataclasses.replace(
+            spec,
+            scenario=dataclasses.replace(scenario, name=f"{scenario.name}_{v['name']}"),
+            controller_config=_resolve(v.get("controller_config", config), path),
+            controller_overrides={
+                **overrides,
+                **_controller_overrides(f"variants[{i}].controller", v.get("controller")),
+            },
         )
+        _check_controller(
+            variant.controller_config, variant.controller_overrides, f"variants[{i}]"
+        )
+        variants.append(variant)
     return dataclasses.replace(spec, variants=tuple(variants))
 
 
@@ -297,6 +308,38 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
         if not isinstance(value, (bool, int, float, str)):
             raise ScenarioError(f"{where}.{name} must be a scalar, got {value!r}")
     return values
+
+
+def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) -> None:
+    """Build the controller configuration the nodes will read (the file's parameters, then
+    the overrides), so a bad value is an error now, not a node that fails to start."""
+    from mm_control.controller_config import default_config
+    from mm_msgs_py.parameters import config_from_values
+    from mm_msgs_py.validation import ParameterError
+
+    try:
+        raw = yaml.safe_load(config_path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ScenarioError(f"{where}: controller_config {str(config_path)!r}: {err}") from None
+    values: dict[str, Any] = {}
+    for section in raw.values() if isinstance(raw, dict) else ():
+        if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
+            values.update(_dotted(section["ros__parameters"]))
+    values.update(overrides)
+    try:
+        config_from_values(default_config(), values)
+    except (ParameterError, ValueError) as err:
+        raise ScenarioError(f"{where} ({config_path.name} and overrides): {err}") from None
+
+
+def _dotted(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def _check_plans(

@@ -12,6 +12,7 @@ YAML. ``declare_config`` declares one parameter per leaf field with the dataclas
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -46,19 +47,32 @@ def declare_config(node: Any, default: Any, prefix: str = "") -> None:
 
 def read_config(node: Any, default: T, prefix: str = "") -> T:
     """``default`` with every leaf replaced by the node's parameter value (validated)."""
-    return _rebuild(node, default, prefix)
+    return _rebuild(lambda name: node.get_parameter(name).value, default, prefix)
 
 
-def _rebuild(node: Any, config: Any, prefix: str) -> Any:
+def config_from_values(default: T, values: dict[str, Any], prefix: str = "") -> T:
+    """``default`` with the leaves named in ``values`` (dotted names, as the parameters of a
+    node that ``declare_config`` set up) replaced and validated, as the node would read them:
+    a parameter file's values checked before any node starts."""
+    defaults = flatten(default, prefix)
+    return _rebuild(lambda name: values.get(name, defaults[name]), default, prefix)
+
+
+def _rebuild(value_of: Callable[[str], Any], config: Any, prefix: str) -> Any:
     changes: dict[str, Any] = {}
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
         name = f"{prefix}{f.name}"
         if dataclasses.is_dataclass(value):
-            changes[f.name] = _rebuild(node, value, name + ".")
+            changes[f.name] = _rebuild(value_of, value, name + ".")
         elif isinstance(value, SCALARS):
-            changes[f.name] = _coerce(name, node.get_parameter(name).value, value)
-    return dataclasses.replace(config, **changes)
+            changes[f.name] = _coerce(name, value_of(name), value)
+    try:
+        return dataclasses.replace(config, **changes)
+    except ParameterError as err:
+        if not prefix or str(err).startswith("parameters "):  # (named at the innermost level)
+            raise
+        raise ParameterError(f"parameters {prefix}*: {err}") from None
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:

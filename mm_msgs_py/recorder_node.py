@@ -123,6 +123,8 @@ def default_output(now: float | None = None) -> str:
 class RecorderNode(Node):
     """The recorder node (see the module docstring)."""
 
+    _closed = True  # until the bag is open: a node whose set-up failed has nothing to close
+
     def __init__(self, name: str = "mm_recorder", **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         p = self._declare

@@ -181,3 +181,25 @@ def test_receipt_time_follows_the_plant_clock_without_sim_time(namespace, execut
     arm.goals.publish(goal_msg([GoalPoint(math.radians(90.0), 1.0)]))
     assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
     assert planner.plan.start_time == pytest.approx(2.0, abs=1e-12)
+
+
+def test_planner_limits_are_typed_checked_and_read_only_at_run_time(namespace):
+    from mm_msgs_py.validation import ParameterError
+
+    planner = PlannerNode(
+        namespace=namespace, parameter_overrides=[Parameter("max_speed", value=2)]
+    )
+    try:
+        assert planner.limits.max_speed == 2.0  # `-p max_speed:=2`: a whole number is fine
+        res = planner.set_parameters([Parameter("max_speed", value=-1.0)])[0]
+        assert not res.successful and "read-only" in res.reason
+        assert planner.get_parameter("max_speed").value == 2 and planner.limits.max_speed == 2.0
+    finally:
+        planner.destroy_node()
+    for name, value, fragment in [
+        ("max_speed", -1.0, "max_speed = -1.0 rad/s is outside"),
+        ("max_speed", "abc", "max_speed must be a number"),
+        ("min_angle", 2.7, "min_angle = 2.7 rad must be below max_angle"),  # (150 deg)
+    ]:
+        with pytest.raises(ParameterError, match=fragment):
+            PlannerNode(namespace=namespace, parameter_overrides=[Parameter(name, value=value)])

@@ -62,6 +62,15 @@ BASE = "duration: 5.0\nplant: {payload_mass: 2.0}\n"
         ("duration: 5.0\nplant: {electrical_model: 3}\n", "must be a string"),
         ("duration: 5.0\ncontroller_config: nope.yaml\n", "not found"),
         ("duration: 5.0\nrecord: {enable: true}\n", "unknown key(s) ['enable']"),
+        ("duration: 5.0\nrecord: {topic_regex: '(['}\n", "not a valid regex"),
+        (
+            "duration: 5.0\ncontroller: {tracking.gains.kp: -5.0}\n",
+            "tracking.gains.*: AxisGains.kp = -5.0",
+        ),
+        (
+            "duration: 5.0\nvariants:\n  - {name: b, controller: {estimator.kind: magic}}\n",
+            "variants[0]",
+        ),
         (
             "duration: 5.0\nplant: {initial_link_angle_deg: 150}\n"
             "events:\n  - {t: 1.0, goal_deg: 30, duration: 0.5}\n",
