@@ -27,8 +27,16 @@ def mm_arm(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 def read_stream(bag: Path) -> list[tuple[str, int, bytes]]:
+    """(topic, log time, CDR bytes) of every message in order. The bytes are written again
+    by rosbags from the decoded message: the middleware leaves the alignment padding after a
+    string as it finds it in its buffer (seen in one run of five), which is not content."""
     with AnyReader([bag]) as reader:
-        return [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
+        return [(c.topic, t, _canonical(reader, d, c.msgtype)) for c, t, d in reader.messages()]
+
+
+def _canonical(reader: AnyReader, raw: bytes, msgtype: str) -> bytes:
+    msg = reader.deserialize(raw, msgtype)
+    return bytes(reader.typestore.serialize_cdr(msg, msgtype))
 
 
 @pytest.fixture(scope="module")
