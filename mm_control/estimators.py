@@ -116,13 +116,24 @@ class EstimatorInput:
 
 
 class PayloadEstimator:
-    """Base: ``update(t, dt, sample) -> m_hat`` and the present ``mass_estimate``."""
+    """Base: ``update(t, dt, sample) -> m_hat`` and the present ``mass_estimate``.
+
+    The laws call ``estimate``: while ``frozen`` (set by the node while its safety supervisor
+    has stopped the arm: with a motor stuck or an amplifier off the regressor's model does
+    not hold, and an estimate drifting then would move the balance point) the estimate stays
+    where it was."""
 
     def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
         self.config = config
         self.model = model
         self.mass_estimate = config.clamp(initial_mass)
         self.signal = 0.0  # diagnostic: relay value (sliding) or prediction error (LS)
+        self.frozen = False
+
+    def estimate(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        if self.frozen:
+            return self.mass_estimate
+        return self.update(t, dt, sample)
 
     def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
         del t, dt, sample

@@ -164,7 +164,7 @@ class LinearMicroController:
         ref = self.plan.sample(t)
         e = ref.pos - measurement.phi
         e_rate = ref.vel - measurement.phi_rate
-        m_hat = self.estimator.update(
+        m_hat = self.estimator.estimate(
             t,
             dt,
             EstimatorInput(measurement, self._last_voltage, -md.kg * e_rate, md.kg * ref.acc),

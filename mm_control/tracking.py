@@ -92,7 +92,7 @@ class TrackingController:
         _, _, _, s, beta_r_accel = outer_loop(
             self.config.gains, measurement.beta, measurement.beta_rate, axis_ref
         )
-        m_hat = self.estimator.update(
+        m_hat = self.estimator.estimate(
             t, dt, EstimatorInput(measurement, self._last_voltage, s, beta_r_accel)
         )
         out = self.law.micro(

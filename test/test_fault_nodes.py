@@ -113,6 +113,11 @@ def test_a_stuck_micro_motor_mid_move_brings_a_controlled_stop_that_holds(tmp_pa
     assert np.max(np.abs(r.phi_d[after] - hold)) < 1e-9  # the reference is the hold
     assert [k for k, e, _ in listener.faults] == ["stuck_motor", "stuck_motor"]
     assert not plant.plant.locked_motors[0]
+    # while stopped the payload estimate is frozen at its value at the trip (the rotor is
+    # stuck: the estimator's model does not hold), so the balance point does not wander
+    stopped = r.t > t_trip + 0.002
+    assert np.ptp(r.m_hat[stopped]) == 0.0
+    assert r.m_hat[stopped][0] == pytest.approx(2.0, abs=0.05)  # (the true payload)
 
 
 def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):
