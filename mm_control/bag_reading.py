@@ -300,6 +300,11 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
     path = Path(bag_path)
     if not path.exists():
         raise BagError(f"bag {path} does not exist")
+    if path.is_dir() and not (path / "metadata.yaml").exists() and any(path.glob("*.mcap")):
+        raise BagError(
+            f"bag {path} has no metadata.yaml (was its recorder killed?): "
+            f"run `mm_arm repair {path}` first"
+        )
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         ns = _find_namespace([c.topic for c in reader.connections], namespace)
         wanted = {}

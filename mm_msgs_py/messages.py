@@ -245,11 +245,24 @@ def goal_points_from_msg(msg: Any) -> list[GoalPoint]:
     names = list(msg.joint_names)
     if LINK_JOINT not in names:
         raise MessageFormatError(f"goal joint_names {names} do not include {LINK_JOINT!r}")
-    j = names.index(LINK_JOINT)
+    j = names.index(LINK_JOINT)  # (a goal for several joints: this node plans the link's)
     points = []
     for i, p in enumerate(msg.points):
-        if len(p.positions) <= j:
-            raise MessageFormatError(f"goal point {i} has no position for {LINK_JOINT!r}")
+        if len(p.positions) != len(names):
+            raise MessageFormatError(
+                f"goal point {i} has {len(p.positions)} position(s) for the "
+                f"{len(names)} joint(s) {names}"
+            )
+        if len(p.velocities) not in (0, len(names)):
+            raise MessageFormatError(
+                f"goal point {i} has {len(p.velocities)} velocities for the "
+                f"{len(names)} joint(s) {names} (give none or one per joint)"
+            )
+        if not 0 <= p.time_from_start.nanosec < 1_000_000_000:
+            raise MessageFormatError(
+                f"goal point {i}: time_from_start.nanosec = {p.time_from_start.nanosec} is "
+                "not below 1e9"
+            )
         velocity = float(p.velocities[j]) if len(p.velocities) > j else None
         points.append(
             GoalPoint(float(p.positions[j]), _duration_to_s(p.time_from_start), velocity)

@@ -148,11 +148,17 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
             overcurrent_trip_current=float(values["overcurrent_trip_current"])
         ),
     )
-    initial = InitialConditions(
-        link_angle=float(values["initial_link_angle"]),
-        nut_position=float(values["initial_nut_position"]),
-        payload_mass=float(values["payload_mass"]),
-    )
+    try:
+        initial = InitialConditions(
+            link_angle=float(values["initial_link_angle"]),
+            nut_position=float(values["initial_nut_position"]),
+            payload_mass=float(values["payload_mass"]),
+        )
+    except ParameterError as err:  # name the parameter, not only the dataclass field
+        for field_name in ("link_angle", "nut_position"):
+            if str(err).startswith(f"InitialConditions.{field_name} "):
+                raise ParameterError(f"initial_{field_name}: {err}") from None
+        raise
     return params, initial
 
 

@@ -114,7 +114,7 @@ def test_payload_mass_is_settable_at_run_time_and_bad_values_are_rejected(namesp
     [
         ("electrical_model", "capacitive", "electrical_model"),
         ("control_period", -0.001, "control_period"),
-        ("initial_link_angle", 4.0, "link_angle"),
+        ("initial_link_angle", 4.0, "initial_link_angle: InitialConditions.link_angle = 4.0"),
         ("mode", "fast", "mode"),
         ("counts_per_turn", 0, "counts_per_turn"),
     ],

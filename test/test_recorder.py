@@ -354,6 +354,11 @@ def test_after_kill_9_the_repaired_bag_holds_a_prefix_of_what_was_published(
             proc.kill()
             proc.wait()
     assert not (bag / "metadata.yaml").exists(), "a killed recorder writes no metadata"
+    from mm_control.bag_reading import load_run
+    from mm_control.run_data import BagError
+
+    with pytest.raises(BagError, match="run `mm_arm repair"):  # the analysis says what to do
+        load_run(bag)
 
     report = repair_bag(bag)
     assert report.repaired and report.chunks >= 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import random
+import re
 
 import pytest
 
@@ -247,3 +248,27 @@ def test_feedback_decodes_from_raw_cdr_exactly_as_from_the_message():
         assert motor_feedback_from_cdr(data) == fb
     with pytest.raises(MessageFormatError):
         motor_feedback_from_cdr(data[:40])
+
+
+def test_a_goal_takes_the_link_column_and_refuses_ragged_points():
+    pytest.importorskip("trajectory_msgs")
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from mm_msgs_py.messages import goal_points_from_msg
+
+    def goal(names, positions, velocities=(), nanosec=0):
+        point = JointTrajectoryPoint(positions=list(positions), velocities=list(velocities))
+        point.time_from_start.sec, point.time_from_start.nanosec = 2, nanosec
+        return JointTrajectory(joint_names=names, points=[point])
+
+    (p,) = goal_points_from_msg(goal(["wrist", "link"], [0.3, 1.2], [0.0, 0.5], 500_000_000))
+    assert (p.position, p.velocity, p.time_from_start) == (1.2, 0.5, 2.5)
+    for msg, fragment in [
+        (goal(["link"], [1.2, 1.3]), "2 position(s) for the 1 joint(s)"),
+        (goal(["wrist", "link"], [1.2]), "1 position(s) for the 2 joint(s)"),
+        (goal(["link"], [1.2], [0.1, 0.2]), "2 velocities"),
+        (goal(["link"], [1.2], nanosec=2_000_000_000), "not below 1e9"),
+        (goal(["elbow"], [1.2]), "do not include 'link'"),
+    ]:
+        with pytest.raises(MessageFormatError, match=re.escape(fragment)):
+            goal_points_from_msg(msg)
