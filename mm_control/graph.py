@@ -59,6 +59,11 @@ class ScenarioDriver(Node):
         super().__init__("mm_scenario", **kwargs)
         self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
 
+    def planner_listening(self) -> bool:
+        """Whether ``mm_planner`` has matched the goal topic (a goal sent before is lost)."""
+        infos = self.get_subscriptions_info_by_topic(self.goals.topic_name)
+        return any(info.node_name == "mm_planner" for info in infos)
+
     def send(self, start: float, points: Sequence[GoalPoint]) -> None:
         msg = goal_msg(list(points))
         ns_to_stamp(round(start * 1e9), msg.header.stamp)

@@ -71,6 +71,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         "initial_nut_position": init.nut_position,
         "duration": scenario.duration,
         "seed": spec.seed,
+        # sample 0 waits for every feedback listener: planner, both controllers, this
+        # driver (its clock for the events) and the recorder, so none misses the start
+        "min_feedback_subscribers": 4 + int(record),
         **spec.plant_overrides,
     }
     bag = out_dir / "bag" if record else None
@@ -86,7 +89,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     # command-line parser refuses that.
     plant_file = out_dir / "plant_params.yaml"
     plant_file.write_text(yaml.safe_dump({"/**": {"ros__parameters": plant_params}}))
-    plant = _spawn("mm_sim.plant_node", _ros_args({}, plant_file), out_dir)
+    plant: subprocess.Popen | None = None
     rclpy.init()
     try:
         driver = ScenarioDriver()
@@ -122,6 +125,18 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             for names in services.values()
             for name in names
         }
+        # The plant (and with it plant time) starts only once this driver hears the planner
+        # and the controllers' reset services: an event then goes out at its time.
+        deadline = time.monotonic() + STARTUP_TIMEOUT
+        supervisors = [clients[name] for name in services["supervisor"]]
+        while not (driver.planner_listening() and all(c.service_is_ready() for c in supervisors)):
+            if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
+                raise RuntimeError(
+                    "the planner or a controller did not come up in "
+                    f"{STARTUP_TIMEOUT} s (see the logs in {out_dir})"
+                )
+            rclpy.spin_once(listener, timeout_sec=0.02)
+        plant = _spawn("mm_sim.plant_node", _ros_args({}, plant_file), out_dir)
         deadline = time.monotonic() + STARTUP_TIMEOUT
         shown = 0.0
         while plant.poll() is None:
@@ -132,14 +147,20 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
                     raise RuntimeError(f"no feedback from mm_plant in {STARTUP_TIMEOUT} s")
                 continue
             t = (latest[0] - first[0]) * 1e-9
-            while goals and t >= goals[0][0]:
+            # An event due is held back until its receiver has matched (a goal published
+            # before the planner's subscription is lost; a service call needs the service).
+            while goals and t >= goals[0][0] and driver.planner_listening():
                 points = goals.pop(0)[1]
                 driver.send(
                     0.0, [GoalPoint(p.position, p.time_from_start, p.velocity) for p in points]
                 )
-            while payloads and t >= payloads[0][0]:
+            while payloads and t >= payloads[0][0] and params.services_are_ready():
                 params.set_parameters([Parameter("payload_mass", value=payloads.pop(0)[1])])
-            while resets and t >= resets[0][0]:
+            while (
+                resets
+                and t >= resets[0][0]
+                and all(clients[n].service_is_ready() for n in services[resets[0][1]])
+            ):
                 for name in services[resets.pop(0)[1]]:
                     clients[name].call_async(Trigger.Request())
             if time.monotonic() - shown > 0.25:
@@ -154,10 +175,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             raise RuntimeError(f"mm_plant exited with code {plant.returncode}:\n{tail}")
     finally:
         rclpy.try_shutdown()
-        for proc in [plant, *procs]:
+        started = [plant, *procs] if plant is not None else procs
+        for proc in started:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        for proc in [plant, *procs]:
+        for proc in started:
             try:
                 proc.wait(timeout=10.0)
             except subprocess.TimeoutExpired:

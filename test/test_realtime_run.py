@@ -32,6 +32,10 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
             duration: 3.0
             plant: {payload_mass: 1.0, initial_link_angle_deg: 60, initial_nut_position: balance,
                     control_period: 0.002}
+            # the payload known: in real time on a busy 2-core machine the least-squares
+            # estimator can run off at the start (late commands break its voltage model),
+            # and this test is about the runner, not that
+            controller: {estimator.kind: none, initial_mass_estimate: 1.0}
             events:
               - {t: 0.5, goal_deg: 110, duration: 1.5}
               - {t: 1.0, fault: encoder_glitch, motor: micro, counts: 150, duration: 0.05}
