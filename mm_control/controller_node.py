@@ -61,7 +61,7 @@ from mm_msgs_py.messages import (
     ns_to_stamp,
 )
 from mm_msgs_py.node_runtime import serve_trigger
-from mm_msgs_py.parameters import declare_config, read_config
+from mm_msgs_py.parameters import declare_config, read_config, refuse_run_time_changes
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
@@ -242,15 +242,11 @@ class ControllerNode(Node):
         return [n for n, _ in pairs], [v for _, v in pairs]
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
-        for change in changes:
-            if change.name != "use_sim_time":
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"{change.name} is read-only at run time (restart the node)",
-                )
-        for change in changes:
-            self._sim_time = bool(change.value)
-        return SetParametersResult(successful=True)
+        result = refuse_run_time_changes(changes)
+        if result.successful:  # only use_sim_time changes
+            for change in changes:
+                self._sim_time = bool(change.value)
+        return result
 
     def _stale(self, stamp_ns: int) -> bool:
         """Real time: is this sample ``max_feedback_age`` later than the timeliest one of late?

@@ -24,7 +24,7 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -46,7 +46,7 @@ from mm_msgs_py.messages import (
     stamp_to_ns,
 )
 from mm_msgs_py.node_runtime import run_node
-from mm_msgs_py.parameters import declare_config, read_config
+from mm_msgs_py.parameters import declare_config, read_config, refuse_run_time_changes
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
@@ -89,7 +89,7 @@ class PlannerNode(Node):
             )
         except PlanningError as err:  # (the limits' consistency: min below max)
             raise ParameterError(str(err)) from None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(refuse_run_time_changes)
         self.plan: CubicPlan | None = None
         self.plans_published = 0
         self.rejected: list[str] = []
@@ -115,15 +115,6 @@ class PlannerNode(Node):
             self._on_safety,
             qos_for(topics.TRACKING_SAFETY),
         )
-
-    def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
-        for change in changes:
-            if change.name != "use_sim_time":
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"{change.name} is read-only at run time (restart the node)",
-                )
-        return SetParametersResult(successful=True)
 
     def _on_safety(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

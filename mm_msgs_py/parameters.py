@@ -15,7 +15,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from mm_msgs_py.validation import ParameterError
 
@@ -96,3 +96,15 @@ def _field_doc(config: Any, dotted: str) -> str:
     if spec is None:
         return head
     return f"{spec.doc} [{spec.unit}], {spec.low}..{spec.high}"
+
+
+def refuse_run_time_changes(changes: list[Any]) -> SetParametersResult:
+    """A parameter callback for a node whose parameters are all read once at start: every
+    change is refused, naming the parameter, but ``use_sim_time`` (ROS's own)."""
+    for change in changes:
+        if change.name != "use_sim_time":
+            return SetParametersResult(
+                successful=False,
+                reason=f"{change.name} is read-only at run time (restart the node)",
+            )
+    return SetParametersResult(successful=True)

@@ -23,11 +23,16 @@ def run_cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
     )
 
 
+def scenario_file(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "scenario.yaml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
 def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
-    scenario = tmp_path / "rt_fault.yaml"
-    scenario.write_text(
-        textwrap.dedent(
-            """
+    scenario = scenario_file(
+        tmp_path,
+        """
             name: rt_fault
             duration: 3.0
             plant: {payload_mass: 1.0, initial_link_angle_deg: 60, initial_nut_position: balance,
@@ -39,8 +44,7 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
             events:
               - {t: 0.5, goal_deg: 110, duration: 1.5}
               - {t: 1.0, fault: encoder_glitch, motor: micro, counts: 150, duration: 0.05}
-            """
-        )
+            """,
     )
     out = tmp_path / "run"
     proc = run_cli("run", str(scenario), "--realtime", "-o", str(out), "--no-plots")
@@ -51,9 +55,9 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
     # times count from the plant's t = 0, as in lockstep (not the wall clock's epoch)
     assert fault["start"] == pytest.approx(1.0, abs=0.0011)
     assert fault["end"] == pytest.approx(1.05, abs=0.0011)
-    # a 150-count jump in 2 ms is implausible (far beyond max_motor_speed): rejected, so the
-    # link does not follow it (150 counts would be 0.26 deg of link angle)
-    assert fault["max_abs_error_during_deg"] < 5.0
+    # the jump's first sample is implausible and not shown to the law; the next ones agree
+    # with it, so the law holds the link 150 counts (0.26 deg) off for the 50 ms: about that
+    assert 0.05 < fault["max_abs_error_during_deg"] < 1.0
     (move,) = report["moves"]
     assert move["to_deg"] == pytest.approx(110.0)
     assert move["start"] == pytest.approx(0.5, abs=0.05)  # the goal's time in the scenario
@@ -61,16 +65,14 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
 
 
 def test_a_realtime_run_whose_plant_fails_says_so(tmp_path: Path):
-    scenario = tmp_path / "rt_bad.yaml"
-    scenario.write_text(
-        textwrap.dedent(
-            """
+    scenario = scenario_file(
+        tmp_path,
+        """
             name: rt_bad
             duration: 1.0
             plant: {payload_mass: 1.0, control_period: 0.002, watchdog_timeout: -1.0}
             events: []
-            """
-        )
+            """,
     )
     out = tmp_path / "run"
     proc = run_cli("run", str(scenario), "--realtime", "-o", str(out), "--no-plots")
