@@ -43,7 +43,7 @@ from mm_control.scenarios import Scenario
 from mm_msgs_py.validation import ParameterError
 from mm_sim.faults import Fault, fault_from_mapping
 from mm_sim.params import InitialConditions, LinkParams
-from mm_sim.plant_node import PARAMETERS as PLANT_PARAMETERS
+from mm_sim.plant_parameters import PARAMETERS as PLANT_PARAMETERS
 
 
 def config_dir() -> Path:

@@ -29,7 +29,6 @@ amplifier stays off until ``~/reset_amplifier`` (std_srvs/Trigger) is called.
 from __future__ import annotations
 
 import math
-import numbers
 import time
 from collections import deque
 from collections.abc import Callable
@@ -47,119 +46,24 @@ from mm_msgs_py import topics
 from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
 from mm_msgs_py.node_runtime import PeerTimeoutError, run_node, serve_trigger
 from mm_msgs_py.qos import publisher_qos_for, qos_for
-from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.diagnostics import OK, WARN, StatusReport, plant_statuses
 from mm_sim.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
-from mm_sim.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
+from mm_sim.params import InitialConditions
 from mm_sim.plant import JointPlant
+from mm_sim.plant_parameters import (
+    PARAMETERS,
+    RUNTIME_SETTABLE,
+    plant_config,
+    typed_value,
+)
 
-MODES = ("lockstep", "realtime")
 DIAGNOSTICS_PERIOD = 0.1  # s of plant time
 MAX_CATCHUP = 20  # realtime: most periods integrated in one late tick
 COMMAND_HISTORY = 256  # realtime: commands kept per motor (one a period) for a catch-up
 LOST_BURST = 100  # lockstep: lost samples skipped in one callback before yielding
 BURST_LOG_INTERVAL = 0.2  # s wall: at most one logged burst of bad commands per motor
 MOTOR_NAMES = ("micro", "macro")
-
-# name: (default, description). Ranges come from the dataclass declarations.
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "payload_mass": (2.0, "true payload [kg]; settable at run time (a pick or place)"),
-    "initial_link_angle": (math.pi / 2, "phi(0) [rad], 0 = upright"),
-    "initial_nut_position": (0.184, "a(0) [m]"),
-    "electrical_model": ("inductive", "inductive | quasi_static"),
-    "control_period": (0.001, "T [s]"),
-    "mode": ("lockstep", "lockstep | realtime"),
-    "seed": (0, "seed of the sensor noise"),
-    "duration": (0.0, "stop stepping at this plant time [s]; 0 = run until shut down"),
-    "counts_per_turn": (512, "encoder resolution [counts per motor turn]"),
-    "back_emf_noise_std": (0.02, "noise on the back-EMF voltage [V]; 0 = off"),
-    "velocity_filter_time_constant": (0.002, "back-EMF velocity filter [s]; 0 = off"),
-    "current_noise_std": (0.005, "noise on the measured current [A]; 0 = off"),
-    "startup_timeout": (0.0, "lockstep: fail if peers are missing this long [s]; 0 = wait"),
-    "min_feedback_subscribers": (1, "wait for this many feedback subscribers before sample 0"),
-    "start_delay": (0.25, "wait this long [s wall] after the peers are found, before sample 0"),
-    "peer_timeout": (10.0, "lockstep: fail when a command is this late [s wall]"),
-    "resend_period": (0.2, "lockstep: re-send an unanswered sample after this [s wall]"),
-    "watchdog_timeout": (0.05, "realtime: zero the amplifiers after this without commands [s]"),
-    "overcurrent_trip_current": (0.0, "trip an amplifier above this current [A]; 0 = never"),
-    "faults": ("", "scheduled faults: a YAML list of fault mappings (see mm_sim.faults)"),
-    "inject_fault": ("", "run time: one YAML fault mapping, injected now (or at its start)"),
-}
-RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}
-POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
-
-
-def typed_value(name: str, value: Any) -> Any:
-    """A parameter value in its declared type (an int for a float parameter is converted), or
-    a ParameterError naming the parameter, the value and what it should be."""
-    default, doc = PARAMETERS[name]
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ParameterError(
-                f"{name} must be a string ({doc}), got {type(value).__name__} {value!r}"
-            )
-        return value
-    whole = isinstance(default, int)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(
-            f"{name} must be {'a whole number' if whole else 'a number'} ({doc}), "
-            f"got {type(value).__name__} {value!r}"
-        )
-    if not whole:
-        return float(value)
-    if not math.isfinite(value) or int(value) != value:
-        raise ParameterError(f"{name} = {value!r} must be a whole number ({doc})")
-    return int(value)
-
-
-def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions]:
-    """Build and validate the model's parameters from the node's parameter values."""
-    for name in POSITIVE_WALL_TIMES:
-        if not isinstance(values[name], (int, float)) or not values[name] > 0:
-            raise ParameterError(f"{name} = {values[name]!r} s must be a number > 0")
-    if (
-        not isinstance(values["min_feedback_subscribers"], int)
-        or values["min_feedback_subscribers"] < 1
-    ):
-        raise ParameterError(
-            f"min_feedback_subscribers = {values['min_feedback_subscribers']!r} must be an "
-            "integer >= 1"
-        )
-    for name in ("startup_timeout", "duration", "start_delay"):
-        if not isinstance(values[name], (int, float)) or not values[name] >= 0:
-            raise ParameterError(f"{name} = {values[name]!r} s must be a number >= 0")
-    if values["mode"] not in MODES:
-        raise ParameterError(f"mode = {values['mode']!r} is not one of {MODES}")
-    if not isinstance(values["seed"], int) or isinstance(values["seed"], bool):
-        raise ParameterError(f"seed = {values['seed']!r} must be an integer")
-    if values["seed"] < 0:
-        raise ParameterError(f"seed = {values['seed']!r} must be an integer >= 0")
-    params = PlantParams(
-        electrical_model=values["electrical_model"],
-        control_period=float(values["control_period"]),
-        transmission=Transmission(counts_per_turn=values["counts_per_turn"]),
-        sensors=SensorParams(
-            back_emf_noise_std=float(values["back_emf_noise_std"]),
-            velocity_filter_time_constant=float(values["velocity_filter_time_constant"]),
-            current_noise_std=float(values["current_noise_std"]),
-        ),
-        amplifier=AmplifierParams(
-            overcurrent_trip_current=float(values["overcurrent_trip_current"])
-        ),
-    )
-    try:
-        initial = InitialConditions(
-            link_angle=float(values["initial_link_angle"]),
-            nut_position=float(values["initial_nut_position"]),
-            payload_mass=float(values["payload_mass"]),
-        )
-    except ParameterError as err:  # name the parameter, not only the dataclass field
-        for field_name in ("link_angle", "nut_position"):
-            if str(err).startswith(f"InitialConditions.{field_name} "):
-                raise ParameterError(f"initial_{field_name}: {err}") from None
-        raise
-    return params, initial
 
 
 class PlantNode(Node):
