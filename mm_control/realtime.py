@@ -49,10 +49,10 @@ def _spawn(module: str, args: list[str], log_dir: Path) -> subprocess.Popen:
 
 def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path | None:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
     from mm_control.graph import ScenarioDriver
@@ -71,9 +71,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         "initial_nut_position": init.nut_position,
         "duration": scenario.duration,
         "seed": spec.seed,
-        # sample 0 waits for every feedback listener: planner, both controllers, this
-        # driver (its clock for the events) and the recorder, so none misses the start
-        "min_feedback_subscribers": 4 + int(record),
+        # sample 0 waits for every feedback listener: planner, both controllers and the
+        # recorder, so none misses the start
+        "min_feedback_subscribers": 3 + int(record),
         **spec.plant_overrides,
     }
     bag = out_dir / "bag" if record else None
@@ -93,18 +93,21 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     rclpy.init()
     try:
         driver = ScenarioDriver()
-        first: list[int] = []
-        latest: list[int] = [0]
+        # Plant time is the node clock less the plant's t = 0, which its timing status gives
+        # (10 Hz): no per-sample subscription here, one process fewer to wake each period
+        # on a machine where the controllers' answers are already late.
+        origin: list[int] = []
 
-        def on_feedback(msg: JointState) -> None:
-            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            if not first:
-                first.append(ns)
-            latest[0] = ns
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status if not origin else ():
+                if status.name == "mm_plant: timing":
+                    values = {kv.key: kv.value for kv in status.values}
+                    if int(values.get("time_origin_ns", "0")):
+                        origin.append(int(values["time_origin_ns"]))
 
         listener = Node("mm_realtime_driver")
         listener.create_subscription(
-            JointState, topics.MOTOR_FEEDBACK, on_feedback, qos_for(topics.MOTOR_FEEDBACK)
+            DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos_for(topics.DIAGNOSTICS)
         )
         params = AsyncParameterClient(listener, "mm_plant")
         goals = ([(0.0, scenario.start_goal)] if scenario.start_goal else []) + list(
@@ -142,11 +145,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         while plant.poll() is None:
             rclpy.spin_once(listener, timeout_sec=0.005)
             rclpy.spin_once(driver, timeout_sec=0)
-            if not first:
+            if not origin:
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"no feedback from mm_plant in {STARTUP_TIMEOUT} s")
+                    raise RuntimeError(f"no timing status from mm_plant in {STARTUP_TIMEOUT} s")
                 continue
-            t = (latest[0] - first[0]) * 1e-9
+            t = (listener.get_clock().now().nanoseconds - origin[0]) * 1e-9
             # An event due is held back until its receiver has matched (a goal published
             # before the planner's subscription is lost; a service call needs the service).
             while goals and t >= goals[0][0] and driver.planner_listening():
