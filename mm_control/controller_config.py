@@ -70,6 +70,14 @@ class ControllerConfig(Validated):
             raise ParameterError(
                 f"ControllerConfig.scheme = {self.scheme!r} is not one of {SCHEMES}"
             )
+        est = self.estimator
+        if not est.mass_min <= self.initial_mass_estimate <= est.mass_max:
+            # (it would be clamped into the bounds without a word: say so instead)
+            raise ParameterError(
+                f"ControllerConfig.initial_mass_estimate = {self.initial_mass_estimate} kg is "
+                f"outside estimator.mass_min..mass_max = [{est.mass_min}, {est.mass_max}] kg "
+                "(widen the bounds for such a payload)"
+            )
         if self.law == "feedback_linearization" and self.scheme != "balancing_tracking":
             raise ParameterError(
                 "ControllerConfig: feedback linearization is built on the balancing_tracking "
