@@ -55,6 +55,8 @@ from soak_results import (  # noqa: E402 - bench/ is the script's folder
     truth_losses,
 )
 
+from mm_msgs_py import topics  # noqa: E402
+
 NODES = (  # (log name, module); started in this order (the plant last, once all listen)
     ("recorder", "mm_msgs_py.recorder_node"),
     ("planner", "mm_control.planner_node"),
@@ -69,9 +71,9 @@ SERVICE_TIMEOUT = 5.0  # s wall per service call / parameter set
 FAULT_SETTLE = 2.0  # s wall between a fault and the resets
 CYCLE = 12.0  # s wall, one pick-and-place cycle without its fault
 RESETS = (
-    ("tracking", "mm_tracking_controller/reset_supervisor"),
-    ("balancing", "mm_balancing_controller/reset_supervisor"),
-    ("plant", "mm_plant/reset_amplifier"),
+    ("tracking", topics.TRACKING_RESET_SUPERVISOR),
+    ("balancing", topics.BALANCING_RESET_SUPERVISOR),
+    ("plant", topics.RESET_AMPLIFIER),
 )
 
 
@@ -138,7 +140,6 @@ class Soak:
         from std_srvs.srv import Trigger
         from trajectory_msgs.msg import JointTrajectory
 
-        from mm_msgs_py import topics
         from mm_msgs_py.qos import qos_for
 
         self.children = children
@@ -192,7 +193,7 @@ class Soak:
         if self.started_at is None:
             self.started_at = time.monotonic()
         for status in msg.status:
-            if status.name == "mm_plant: timing":
+            if status.name == topics.TIMING_STATUS:
                 self.timing = {kv.key: kv.value for kv in status.values}
             elif status.name == "mm_plant: faults":
                 self.fault_status = {kv.key: kv.value for kv in status.values}

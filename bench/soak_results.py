@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mm_msgs_py import topics
+
 PUBLISHED_RE = re.compile(r"\[mm_arm\] published (\{.*\})")
 RECORDER_RE = re.compile(r"^\s*(/\S+): received (\d+), written (\d+)", re.MULTILINE)
 EXCEPTION_RE = re.compile(r"Traceback|Exception")
@@ -56,7 +58,7 @@ def scan_bag(bag: Path) -> BagScan:
             elif conn.topic == "/plant/diagnostics":
                 msg = reader.deserialize(raw, conn.msgtype)
                 for status in msg.status:
-                    if status.name == "mm_plant: timing":
+                    if status.name == topics.TIMING_STATUS:
                         values = {kv.key: kv.value for kv in status.values}
                         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                         published_at.append((stamp, int(values["samples_published"])))

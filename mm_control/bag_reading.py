@@ -404,7 +404,7 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
         if not counts.get(rel):
             notes.append(f"no {rel} messages{consequence.get(rel, '')}")
     # real time: count from the plant's t = 0 (its timing status says where that is)
-    origin_ns = int(diag.last.get("mm_plant: timing", {}).get("time_origin_ns", 0))
+    origin_ns = int(diag.last.get(topics.TIMING_STATUS, {}).get(topics.TIME_ORIGIN_KEY, 0))
     run = RunData(
         source=str(path),
         namespace=ns or "/",

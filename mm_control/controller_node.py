@@ -184,7 +184,13 @@ class ControllerNode(Node):
             self.get_logger().warning(text)
         self._pending_plan = None  # latched: no plan is followed until a reset
         self._set_plan(CubicPlan.hold(t, verdict.hold_angle))
+        self._freeze_estimate(True)
         self._publish_safety(verdict, stamp_ns, "trip")
+
+    def _freeze_estimate(self, frozen: bool) -> None:
+        """While the supervisor has stopped the arm the payload estimate stays where it was
+        (see ``PayloadEstimator``; the micro law runs the estimator)."""
+        self.pair.micro.estimator.frozen = frozen
 
     @property
     def last_command(self) -> float:
@@ -203,6 +209,7 @@ class ControllerNode(Node):
         verdict = self.supervisor.reset()
         if was == OK:
             return "supervisor was not tripped"
+        self._freeze_estimate(False)
         if math.isfinite(verdict.hold_angle):
             self._set_plan(CubicPlan.hold(self._last_t, verdict.hold_angle))
         self._publish_safety(verdict, round(self._last_t * 1e9), "reset")

@@ -167,11 +167,13 @@ class LockstepGraph:
             if not result.successful:
                 raise ValueError(f"payload change to {mass} kg refused: {result.reason}")
         while self._resets and t >= self._resets[0][0] - 1e-9:
-            what = self._resets.pop(0)[1]  # the services' own code, called in-process
-            if what in ("amplifier", "all"):
+            services = topics.RESETS[self._resets.pop(0)[1]]
+            # the services' own code, called in-process
+            if topics.RESET_AMPLIFIER in services:
                 self.plant.reset_amplifiers()
-            if what in ("supervisor", "all"):
+            if topics.TRACKING_RESET_SUPERVISOR in services:
                 self.tracking.reset_supervisor()
+            if topics.BALANCING_RESET_SUPERVISOR in services:
                 self.balancing.reset_supervisor()
         g = plant.ground_truth
         self._truth.append(

@@ -99,11 +99,10 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         origin: list[int] = []
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
-            for status in msg.status if not origin else ():
-                if status.name == "mm_plant: timing":
-                    values = {kv.key: kv.value for kv in status.values}
-                    if int(values.get("time_origin_ns", "0")):
-                        origin.append(int(values["time_origin_ns"]))
+            timing = [st for st in msg.status if st.name == topics.TIMING_STATUS]
+            values = {kv.key: kv.value for st in timing for kv in st.values}
+            if not origin and int(values.get(topics.TIME_ORIGIN_KEY, "0")):
+                origin.append(int(values[topics.TIME_ORIGIN_KEY]))
 
         listener = Node("mm_realtime_driver")
         listener.create_subscription(
@@ -115,23 +114,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         )
         payloads = list(scenario.payload_changes)
         resets = sorted(scenario.resets)
-        services = {
-            "amplifier": ["mm_plant/reset_amplifier"],
-            "supervisor": [
-                "mm_tracking_controller/reset_supervisor",
-                "mm_balancing_controller/reset_supervisor",
-            ],
-        }
-        services["all"] = services["amplifier"] + services["supervisor"]
-        clients = {
-            name: listener.create_client(Trigger, name)
-            for names in services.values()
-            for name in names
-        }
+        clients = {name: listener.create_client(Trigger, name) for name in topics.RESETS["all"]}
         # The plant (and with it plant time) starts only once this driver hears the planner
         # and the controllers' reset services: an event then goes out at its time.
         deadline = time.monotonic() + STARTUP_TIMEOUT
-        supervisors = [clients[name] for name in services["supervisor"]]
+        supervisors = [clients[name] for name in topics.RESETS["supervisor"]]
         while not (driver.planner_listening() and all(c.service_is_ready() for c in supervisors)):
             if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
                 raise RuntimeError(
@@ -162,9 +149,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             while (
                 resets
                 and t >= resets[0][0]
-                and all(clients[n].service_is_ready() for n in services[resets[0][1]])
+                and all(clients[n].service_is_ready() for n in topics.RESETS[resets[0][1]])
             ):
-                for name in services[resets.pop(0)[1]]:
+                for name in topics.RESETS[resets.pop(0)[1]]:
                     clients[name].call_async(Trigger.Request())
             if time.monotonic() - shown > 0.25:
                 shown = time.monotonic()

@@ -92,16 +92,17 @@ def _reference(grid_ns: np.ndarray, t: np.ndarray, run: RunData, phi: np.ndarray
     at a sample it never saw (lost or delayed feedback) or did not show its law (implausible
     feedback), the plan in force then, or, with its supervisor tripped, the reference it
     held. Without tracking states, the recorded plans."""
-    answered = _at_stamps(grid_ns, run.tracking_state, "reference")
-    from_plans = _reference_from_plans(t, run.plans, phi)
-    if not np.any(np.isfinite(answered)):
-        return from_plans
-    missing = ~np.isfinite(answered)
-    mode = _on_grid(grid_ns, run.tracking_state, "safety_mode")
-    tripped = missing & np.isfinite(mode) & (mode != 0)
-    held = _on_grid(grid_ns, run.tracking_state, "reference")
-    ref = np.where(missing, from_plans, answered)
-    ref[tripped] = held[tripped]
+    hold = phi[0] if len(phi) else math.nan  # before any plan the controller holds phi(0)
+    ref = _at_stamps(grid_ns, run.tracking_state, "reference")
+    missing = ~np.isfinite(ref)
+    if missing.all():
+        return _reference_from_plans(t, run.plans, hold)
+    if missing.any():  # (the plans are sampled only where needed: a Python loop per sample)
+        mode = _on_grid(grid_ns, run.tracking_state, "safety_mode")
+        tripped = missing & np.isfinite(mode) & (mode != 0)
+        ref[tripped] = _on_grid(grid_ns, run.tracking_state, "reference")[tripped]
+        planned = missing & ~tripped
+        ref[planned] = _reference_from_plans(t[planned], run.plans, hold)
     return ref
 
 
@@ -112,10 +113,9 @@ def _first_available(*arrays: np.ndarray) -> np.ndarray:
     return arrays[-1]
 
 
-def _reference_from_plans(t: np.ndarray, plans: list[PlanRecord], phi: np.ndarray) -> np.ndarray:
-    ref = np.full(len(t), np.nan)
-    if len(phi):
-        ref[:] = phi[0]  # before any plan the controller holds the first angle
+def _reference_from_plans(t: np.ndarray, plans: list[PlanRecord], hold: float) -> np.ndarray:
+    """The recorded plans sampled at ``t`` (``hold`` before the first)."""
+    ref = np.full(len(t), hold)
     for i, p in enumerate(plans):
         t_to = plans[i + 1].t if i + 1 < len(plans) else math.inf
         mask = (t >= p.t - 1e-12) & (t < t_to - 1e-12)

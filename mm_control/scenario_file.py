@@ -40,6 +40,7 @@ import yaml
 
 from mm_control.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
 from mm_control.scenarios import Scenario
+from mm_msgs_py import topics
 from mm_msgs_py.validation import ParameterError
 from mm_sim.faults import Fault, fault_from_mapping
 from mm_sim.params import InitialConditions, LinkParams
@@ -79,7 +80,7 @@ RECORD_KEYS = {"enabled", "topics", "topic_regex"}
 PLANT_EXTRA_KEYS = {"initial_link_angle_deg"}
 # set by the runner (faults: from the events), not the file
 CONTROLLED_PLANT_KEYS = {"duration", "seed", "mode", "faults", "inject_fault"}
-RESETS = ("amplifier", "supervisor", "all")
+RESETS = tuple(topics.RESETS)  # ("amplifier", "supervisor", "all")
 
 
 class ScenarioError(ValueError):

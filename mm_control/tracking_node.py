@@ -16,7 +16,6 @@ from std_msgs.msg import Float64
 
 from mm_control.controller_node import ControllerNode
 from mm_control.measurement import Measurement
-from mm_control.supervisor import OK
 from mm_msgs_py import topics
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.qos import publisher_qos_for
@@ -33,7 +32,6 @@ class TrackingNode(ControllerNode):
         self.follow_trajectory(self.law.set_plan)
 
     def control(self, t: float, dt: float, measurement: Measurement) -> float:
-        self.law.estimator.frozen = self.supervisor.mode != OK  # (see PayloadEstimator)
         volts = self.law.update(t, dt, measurement)
         self._mass.data = float(self.law.mass_estimate)
         self._mass_pub.publish(self._mass)

@@ -42,6 +42,21 @@ BALANCING_STATE = "mm_balancing_controller/state"
 TRACKING_SAFETY = "mm_tracking_controller/safety"
 BALANCING_SAFETY = "mm_balancing_controller/safety"
 
+# Services (std_srvs/Trigger): the plant's "~/reset_amplifier" and each controller's
+# "~/reset_supervisor", resolved under the node names; RESETS: what a scenario's reset calls.
+RESET_AMPLIFIER = "mm_plant/reset_amplifier"
+TRACKING_RESET_SUPERVISOR = "mm_tracking_controller/reset_supervisor"
+BALANCING_RESET_SUPERVISOR = "mm_balancing_controller/reset_supervisor"
+RESETS: dict[str, tuple[str, ...]] = {
+    "amplifier": (RESET_AMPLIFIER,),
+    "supervisor": (TRACKING_RESET_SUPERVISOR, BALANCING_RESET_SUPERVISOR),
+    "all": (RESET_AMPLIFIER, TRACKING_RESET_SUPERVISOR, BALANCING_RESET_SUPERVISOR),
+}
+# plant/diagnostics: the plant's timing status, and its key for the node-clock time [ns] of
+# plant t = 0 (0 in lockstep, where the stamps are plant time)
+TIMING_STATUS = "mm_plant: timing"
+TIME_ORIGIN_KEY = "time_origin_ns"
+
 # Joint and motor names used in JointState / JointTrajectory messages.
 MICRO_MOTOR = "micro_motor"
 MACRO_MOTOR = "macro_motor"

@@ -146,11 +146,11 @@ class PlantNode(Node):
 
         self._micro: float | None = None  # answer to the pending sample (lockstep)
         self._macro: float | None = None
-        self._held = [0.0, 0.0]  # last commands (realtime zero-order hold)
-        self._last_command_wall = [time.monotonic()] * 2
+        self._held = [0.0, 0.0]  # lockstep: the last commands, held over a lost sample
         # realtime: (wall arrival, volts) of each motor's recent commands, oldest first; the
-        # first one is in force at the wall time of the last period integrated
-        self._commands = [self._command_history(t) for t in self._last_command_wall]
+        # first one is in force at the wall time of the last period integrated, the last one
+        # is the newest command
+        self._commands = [self._command_history(time.monotonic()) for _ in range(2)]
         self.late_commands = [0, 0]
         self._burst: list[list[Any] | None] = [None, None]  # [kind, commands, logged]
         self._burst_logged = [-math.inf, -math.inf]  # wall time of each motor's last burst log
@@ -268,10 +268,13 @@ class PlantNode(Node):
             self.get_logger().warning(
                 f"fault {ev.index} {ev.fault.kind} {ev.event} at t={ev.stamp_ns * 1e-9:.3f} s"
             )
-            if ev.fault.kind == "payload_drop" and ev.event == "start":
-                # the parameter says the true payload: after a drop it is the dropped mass
-                self.set_parameters([Parameter("payload_mass", value=float(ev.fault.mass))])
         self._fault_pub.publish(arr)
+
+    def _follow_payload_drops(self, events: list[FaultEvent]) -> None:
+        """The ``payload_mass`` parameter says the true payload: after a drop, the mass left."""
+        for ev in events:
+            if ev.fault.kind == "payload_drop" and ev.event == "start":
+                self.set_parameters([Parameter("payload_mass", value=float(ev.fault.mass))])
 
     # --- commands ----------------------------------------------------------------------
     def _on_micro(self, msg: Float64) -> None:
@@ -313,7 +316,7 @@ class PlantNode(Node):
             )
 
     def _on_command(self, motor: int, volts: float) -> None:
-        arrived = self._last_command_wall[motor] = time.monotonic()
+        arrived = time.monotonic()
         if not abs(volts) <= self.params.amplifier.max_voltage:  # also NaN
             # the amplifier applies 0 V (NaN/inf) or clamps, and counts it in diagnostics;
             # the log says so once per burst
@@ -321,7 +324,6 @@ class PlantNode(Node):
         elif self._burst[motor] is not None:
             self._end_burst(motor)
         if self.mode == "realtime":
-            self._held[motor] = volts
             self._commands[motor].append((arrived, volts))
             return
         if not self.started or self.finished:
@@ -382,9 +384,8 @@ class PlantNode(Node):
                 if self.mode == "realtime":
                     self._rt_start_wall = now
                     self._rt_start_ns = self.get_clock().now().nanoseconds
-                    self._last_command_wall = [now, now]
-                    # the commands held at sample 0 count as received then
-                    self._commands = [self._command_history(now, v) for v in self._held]
+                    # the newest commands before sample 0 count as received then
+                    self._commands = [self._command_history(now, c[-1][1]) for c in self._commands]
                     self._rt_timer = self.create_timer(
                         self.params.control_period, self._realtime_tick
                     )
@@ -448,8 +449,8 @@ class PlantNode(Node):
                 f"real time overrun: {due} periods behind", throttle_duration_sec=5.0
             )
             due = MAX_CATCHUP
-        for motor in (0, 1):
-            if now - self._last_command_wall[motor] > period * 1.5:
+        for motor, commands in enumerate(self._commands):
+            if now - commands[-1][0] > period * 1.5:  # the newest command is old
                 self.late_commands[motor] += 1
         for step in range(due):
             if step == due - 1 and not behind:
@@ -473,12 +474,10 @@ class PlantNode(Node):
         both while the watchdog is active (either command older than the timeout there).
         Commands older than the one in force are dropped. (Should more than COMMAND_HISTORY
         commands have arrived since, the oldest kept one stands in, as fresh.)"""
-        micro, macro = self._commands
-        while len(micro) > 1 and micro[1][0] <= wall:
-            micro.popleft()
-        while len(macro) > 1 and macro[1][0] <= wall:
-            macro.popleft()
-        (t_m, v_m), (t_M, v_M) = micro[0], macro[0]
+        for commands in self._commands:
+            while len(commands) > 1 and commands[1][0] <= wall:
+                commands.popleft()
+        (t_m, v_m), (t_M, v_M) = (commands[0] for commands in self._commands)
         if wall - t_m > self._watchdog_timeout or wall - t_M > self._watchdog_timeout:
             if not self._watchdog_active:
                 self._watchdog_active = True
@@ -499,10 +498,9 @@ class PlantNode(Node):
             self.finished = True
             self.get_logger().info(f"duration reached at t={self.plant.time:.3f} s")
 
-    def _stamp_ns(self) -> int:
-        if self.mode == "lockstep":
-            return self.plant.stamp_ns
-        return self._rt_start_ns + self.plant.stamp_ns
+    def _time_origin_ns(self) -> int:
+        """The node-clock stamp of plant t = 0 (0 in lockstep: the stamps are plant time)."""
+        return self._rt_start_ns  # (set when real time starts; 0 otherwise)
 
     def _publish_sample(self, resend: bool = False) -> None:
         if not resend:
@@ -540,7 +538,7 @@ class PlantNode(Node):
 
     def _emit(self, resend: bool) -> bool:
         """Publish the present sample; False if its feedback was lost on the way."""
-        offset = self._stamp_ns() - self.plant.stamp_ns
+        offset = self._time_origin_ns()
         stamp = offset + self.plant.stamp_ns
         if resend:  # the same message again
             self._feedback_pub.publish(self._feedback_msg)
@@ -556,6 +554,7 @@ class PlantNode(Node):
         self.samples_published += 1
         if events:
             self._publish_fault_events(events, offset)
+            self._follow_payload_drops(events)
         if self.plant.step_index % self._diag_every == 0:
             self._publish_diagnostics(stamp)
         if sample is None:
@@ -570,7 +569,7 @@ class PlantNode(Node):
         arr = DiagnosticArray()
         ns_to_stamp(stamp_ns, arr.header.stamp)
         timing = StatusReport(
-            "mm_plant: timing",
+            topics.TIMING_STATUS,
             0,
             self.mode,
             {
@@ -582,8 +581,7 @@ class PlantNode(Node):
                 "watchdog_active": self._watchdog_active,
                 "samples_published": self.samples_published,
                 "feedback_published": self.feedback_published,
-                # the node-clock time of plant t = 0 (0 in lockstep: stamps are plant time)
-                "time_origin_ns": self._rt_start_ns if self.mode == "realtime" else 0,
+                topics.TIME_ORIGIN_KEY: self._time_origin_ns(),
             },
         )
         active = self.faults.active

@@ -35,3 +35,14 @@ def stop_processes(procs: dict[str, Any], timeout: float = 10.0) -> dict[str, An
             proc.kill()
             codes[name] = f"hung on SIGINT, killed: {proc.wait()}"
     return codes
+
+
+# The exit codes of a graph whose tracking process was SIGKILLed and started again, once
+# every process left is stopped with SIGINT.
+EXIT_CODES_AFTER_A_RESTART = {
+    "tracking": -signal.SIGKILL,
+    "balancing": 0,
+    "planner": 0,
+    "plant": 0,
+    "tracking (restarted)": 0,
+}

@@ -428,7 +428,7 @@ def test_a_bag_recorded_from_the_ros_graph_gives_the_graphs_own_signals(
         assert np.nanmax(np.abs(a - b)) <= 1e-12, name
     # without the state topic (the recorder's default selection may leave it out) phi_d is
     # the recorded plans sampled at the stamps: the same numbers the tracking node used
-    from_plans = analysis._reference_from_plans(run.t, run.plans, run.truth["link_angle"])
+    from_plans = analysis._reference_from_plans(run.t, run.plans, run.truth["link_angle"][0])
     assert np.array_equal(from_plans, from_bag.phi_d)
     rep = analyze(run)
     assert len(rep.moves) == 1 and rep.moves[0].to_deg == pytest.approx(90.0)

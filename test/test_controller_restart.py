@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from ros_helpers import spin_until, stop_processes  # noqa: E402
+from ros_helpers import EXIT_CODES_AFTER_A_RESTART, spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -85,10 +85,7 @@ class Watcher(Node):
         self.max_error = 0.0  # largest |link angle - target| since watch_error() [rad]
         self._target: float | None = None
         self.goals = self.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
-        self.resets = [
-            self.create_client(Trigger, f"{node}/reset_supervisor")
-            for node in ("mm_tracking_controller", "mm_balancing_controller")
-        ]
+        self.resets = [self.create_client(Trigger, name) for name in topics.RESETS["supervisor"]]
         self.create_subscription(
             DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, qos_for(topics.DIAGNOSTICS)
         )
@@ -132,7 +129,7 @@ class Watcher(Node):
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == "mm_plant: timing":
+            if status.name == topics.TIMING_STATUS:
                 self.timing = {kv.key: kv.value for kv in status.values}
 
     def _on_plan(self, msg: JointTrajectory) -> None:
@@ -310,10 +307,4 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
         watcher.close()
         ex.shutdown()
         orphaned_segments_removed(crashed_segments)
-    assert codes == {
-        "tracking": -signal.SIGKILL,
-        "balancing": 0,
-        "planner": 0,
-        "plant": 0,
-        "tracking (restarted)": 0,
-    }, f"exit codes {codes} (node logs in {tmp_path})"
+    assert codes == EXIT_CODES_AFTER_A_RESTART, f"exit codes {codes} (node logs in {tmp_path})"

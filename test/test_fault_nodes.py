@@ -84,6 +84,11 @@ def graph_for(tmp_path: Path, namespace: str, events: str, duration: float = 2.5
     return graph, listener
 
 
+def trip_time(supervisor) -> float:
+    """The plant time of a supervisor's trip, from its reason ("t=0.412 s: ...")."""
+    return float(supervisor.reason.split("s:")[0].removeprefix("t="))
+
+
 def run_to_end(graph: LockstepGraph):
     try:
         return graph.run(timeout=300.0)
@@ -105,7 +110,7 @@ def test_a_stuck_micro_motor_mid_move_brings_a_controlled_stop_that_holds(tmp_pa
     assert tracking.supervisor.mode == STOPPING == balancing.supervisor.mode
     assert "tracking error" in tracking.supervisor.reason
     trip = listener.safety[0]
-    t_trip = float(tracking.supervisor.reason.split("s:")[0].removeprefix("t="))
+    t_trip = trip_time(tracking.supervisor)
     assert 0.4 < t_trip < 0.7  # while the rotor is stuck
     hold = float(trip["hold_angle_deg"]) * DEG
     after = r.t > 0.9  # the rotor is free again from 0.7 s: the micro holds the stop angle
@@ -134,7 +139,7 @@ def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):
     r = run_to_end(graph)
     assert tracking.supervisor.mode == ZEROED == graph.balancing.supervisor.mode
     assert "micro encoder dead" in tracking.supervisor.reason
-    t_trip = float(tracking.supervisor.reason.split("s:")[0].removeprefix("t="))
+    t_trip = trip_time(tracking.supervisor)
     assert 0.39 <= t_trip <= 0.45  # the 0.1 s window after the count froze
     later = r.t > t_trip + 0.002
     assert np.all(r.voltages[later] == 0.0)  # micro and macro commands are 0 V
@@ -155,7 +160,7 @@ def test_an_amplifier_trip_holds_until_the_reset_service_is_called(tmp_path, nam
     )
     plant = graph.plant
     client_node = Node("reset_client", namespace=namespace)
-    client = client_node.create_client(Trigger, "mm_plant/reset_amplifier")
+    client = client_node.create_client(Trigger, topics.RESET_AMPLIFIER)
     graph.executor.add_node(client_node)
     try:
         while plant.plant.time < 0.5:

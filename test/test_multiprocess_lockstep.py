@@ -15,7 +15,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from ros_helpers import spin_until, stop_processes  # noqa: E402
+from ros_helpers import EXIT_CODES_AFTER_A_RESTART, spin_until, stop_processes  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -167,10 +167,4 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         user.destroy_node()
         ex.shutdown()
         orphaned_segments_removed(crashed)
-    assert codes == {
-        "tracking": -signal.SIGKILL,
-        "balancing": 0,
-        "planner": 0,
-        "plant": 0,
-        "tracking (restarted)": 0,
-    }
+    assert codes == EXIT_CODES_AFTER_A_RESTART

@@ -48,7 +48,7 @@ class Watcher(Node):
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == "mm_plant: timing":
+            if status.name == topics.TIMING_STATUS:
                 self.timing = {kv.key: kv.value for kv in status.values}
 
 
