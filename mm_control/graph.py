@@ -62,7 +62,11 @@ class ScenarioDriver(Node):
     def planner_listening(self) -> bool:
         """Whether ``mm_planner`` has matched the goal topic (a goal sent before is lost)."""
         infos = self.get_subscriptions_info_by_topic(self.goals.topic_name)
-        return any(info.node_name == "mm_planner" for info in infos)
+        # The graph can name a subscription before this writer has matched it: a goal
+        # published then is lost. Every subscription the graph knows must be matched.
+        return any(info.node_name == "mm_planner" for info in infos) and (
+            self.goals.get_subscription_count() >= len(infos)
+        )
 
     def send(self, start: float, points: Sequence[GoalPoint]) -> None:
         msg = goal_msg(list(points))

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,17 +48,45 @@ def _spawn(module: str, args: list[str], log_dir: Path) -> subprocess.Popen:
     )
 
 
+def _wait_until_heard(node: Any, probes: dict[str, Any], check: Callable[[], None]) -> None:
+    """Return once each probe (name -> (ready, call)) has had an answer from its peer.
+
+    Discovery is not symmetric: this process can match a peer's subscription (and see its
+    service ready) before the peer has matched this process's writers. A message sent then
+    is dropped by the peer and comes again only on a DDS heartbeat, up to 3 s later (a goal
+    due at 0.5 s reached the planner at 1.8 s), or never. A participant matches another's
+    endpoints in the order they were announced, so a peer that answers a call from a client
+    created after this process's publishers hears them all, and the answer, from a service
+    the peer created after its publishers, says this process has matched those.
+    """
+    import rclpy
+
+    calls: dict[str, list[Any]] = {name: [] for name in probes}
+    sent = dict.fromkeys(probes, -1.0)
+    pending = dict(probes)
+    while pending:
+        check()
+        for name, (ready, call) in list(pending.items()):
+            if any(future.done() for future in calls[name]):
+                del pending[name]
+            elif ready() and time.monotonic() - sent[name] > 0.5:
+                # (a call the peer did not hear comes again on a heartbeat: ask again)
+                calls[name].append(call())
+                sent[name] = time.monotonic()
+        rclpy.spin_once(node, timeout_sec=0.02)
+
+
 def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path | None:
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
+    from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
     from mm_control.graph import ScenarioDriver
     from mm_msgs_py import topics
-    from mm_msgs_py.messages import GoalPoint
+    from mm_msgs_py.messages import GoalPoint, feedback_stamp_from_cdr
     from mm_msgs_py.qos import qos_for
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -71,9 +100,9 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         "initial_nut_position": init.nut_position,
         "duration": scenario.duration,
         "seed": spec.seed,
-        # sample 0 waits for every feedback listener: planner, both controllers and the
-        # recorder, so none misses the start
-        "min_feedback_subscribers": 3 + int(record),
+        # sample 0 waits for every feedback listener: planner, both controllers, this driver
+        # (for plant time's origin) and the recorder, so none misses the start
+        "min_feedback_subscribers": 4 + int(record),
         **spec.plant_overrides,
     }
     bag = out_dir / "bag" if record else None
@@ -93,21 +122,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     rclpy.init()
     try:
         driver = ScenarioDriver()
-        # Plant time is the node clock less the plant's t = 0, which its timing status gives
-        # (10 Hz): no per-sample subscription here, one process fewer to wake each period
-        # on a machine where the controllers' answers are already late.
+        # Plant time is the node clock less the plant's t = 0: the stamp of sample 0. The
+        # driver listens to the feedback only until it has that (one process fewer to wake
+        # each period on a machine where the controllers' answers are already late).
         origin: list[int] = []
-
-        def on_diagnostics(msg: DiagnosticArray) -> None:
-            timing = [st for st in msg.status if st.name == topics.TIMING_STATUS]
-            values = {kv.key: kv.value for st in timing for kv in st.values}
-            if not origin and int(values.get(topics.TIME_ORIGIN_KEY, "0")):
-                origin.append(int(values[topics.TIME_ORIGIN_KEY]))
-
         listener = Node("mm_realtime_driver")
-        listener.create_subscription(
-            DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos_for(topics.DIAGNOSTICS)
-        )
         params = AsyncParameterClient(listener, "mm_plant")
         goals = ([(0.0, scenario.start_goal)] if scenario.start_goal else []) + list(
             scenario.goals
@@ -115,18 +134,62 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         payloads = list(scenario.payload_changes)
         resets = sorted(scenario.resets)
         clients = {name: listener.create_client(Trigger, name) for name in topics.RESETS["all"]}
-        # The plant (and with it plant time) starts only once this driver hears the planner
-        # and the controllers' reset services: an event then goes out at its time.
+        # The plant (and with it plant time) starts only once this driver and the planner,
+        # the controllers and the plant hear each other: an event then goes out at its time.
         deadline = time.monotonic() + STARTUP_TIMEOUT
-        supervisors = [clients[name] for name in topics.RESETS["supervisor"]]
-        while not (driver.planner_listening() and all(c.service_is_ready() for c in supervisors)):
+        what = "the planner or a controller"
+
+        def raise_plant_failed() -> None:
+            log = (out_dir / "plant_node.log").read_text(errors="replace").strip()
+            tail = "\n".join(log.splitlines()[-15:])
+            raise RuntimeError(f"mm_plant exited with code {plant.returncode}:\n{tail}")
+
+        def check_startup() -> None:
+            if plant is not None and plant.poll() is not None:
+                raise_plant_failed()
             if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
                 raise RuntimeError(
-                    "the planner or a controller did not come up in "
-                    f"{STARTUP_TIMEOUT} s (see the logs in {out_dir})"
+                    f"{what} did not come up in {STARTUP_TIMEOUT} s (see the logs in {out_dir})"
                 )
+
+        while not driver.planner_listening():
+            check_startup()
             rclpy.spin_once(listener, timeout_sec=0.02)
+        peers = ["mm_planner", *(n.split("/")[0] for n in topics.RESETS["supervisor"])]
+        probes = {name: AsyncParameterClient(listener, name) for name in peers}
+        if record:
+            probes["mm_recorder"] = AsyncParameterClient(listener, "mm_recorder")
+        _wait_until_heard(
+            listener,
+            {
+                n: (c.services_are_ready, lambda c=c: c.list_parameters([], 1))
+                for n, c in probes.items()
+            },
+            check_startup,
+        )
         plant = _spawn("mm_sim.plant_node", _ros_args({}, plant_file), out_dir)
+        what = "mm_plant"
+        # (before sample 0 the reset is a no-op: "no amplifier was tripped")
+        amplifier = clients[topics.RESET_AMPLIFIER]
+        probe = {
+            "mm_plant": (
+                amplifier.service_is_ready,
+                lambda: amplifier.call_async(Trigger.Request()),
+            )
+        }
+        _wait_until_heard(listener, probe, check_startup)
+
+        def on_feedback(data: bytes) -> None:
+            if not origin:
+                origin.append(feedback_stamp_from_cdr(data))
+
+        feedback = listener.create_subscription(
+            JointState,
+            topics.MOTOR_FEEDBACK,
+            on_feedback,
+            qos_for(topics.MOTOR_FEEDBACK),
+            raw=True,
+        )
         deadline = time.monotonic() + STARTUP_TIMEOUT
         shown = 0.0
         while plant.poll() is None:
@@ -134,8 +197,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             rclpy.spin_once(driver, timeout_sec=0)
             if not origin:
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"no timing status from mm_plant in {STARTUP_TIMEOUT} s")
+                    raise RuntimeError(f"no feedback from mm_plant in {STARTUP_TIMEOUT} s")
                 continue
+            if feedback is not None:
+                listener.destroy_subscription(feedback)
+                feedback = None
             t = (listener.get_clock().now().nanoseconds - origin[0]) * 1e-9
             # An event due is held back until its receiver has matched (a goal published
             # before the planner's subscription is lost; a service call needs the service).
@@ -160,9 +226,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
         listener.destroy_node()
         driver.destroy_node()
         if plant.returncode != 0:
-            log = (out_dir / "plant_node.log").read_text(errors="replace").strip()
-            tail = "\n".join(log.splitlines()[-15:])
-            raise RuntimeError(f"mm_plant exited with code {plant.returncode}:\n{tail}")
+            raise_plant_failed()
     finally:
         rclpy.try_shutdown()
         started = [plant, *procs] if plant is not None else procs
