@@ -50,11 +50,11 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "mm_plant = mm_sim.plant_node:main",
-            "mm_recorder = mm_msgs_py.recorder_node:main",
-            "mm_planner = mm_control.planner_node:main",
-            "mm_tracking_controller = mm_control.tracking_node:main",
-            "mm_balancing_controller = mm_control.balancing_node:main",
+            "mm_plant = mm_sim.node.plant_node:main",
+            "mm_recorder = mm_control.bags.recorder_node:main",
+            "mm_planner = mm_control.nodes.planner_node:main",
+            "mm_tracking_controller = mm_control.nodes.tracking_node:main",
+            "mm_balancing_controller = mm_control.nodes.balancing_node:main",
             "mm_arm = mm_control.cli:main",
         ],
     },

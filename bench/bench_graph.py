@@ -24,8 +24,8 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 import rclpy
 from bench_plant import ping_pong_tick_seconds
 
-from mm_control.graph import LockstepGraph
-from mm_control.scenarios import chapter5_move
+from mm_control.runs.graph import LockstepGraph
+from mm_control.runs.scenarios import chapter5_move
 
 
 def run(executor: str, seconds: float) -> tuple[float, float, float]:

@@ -28,10 +28,10 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 
 from scipy.integrate import solve_ivp
 
-from mm_sim.dynamics import JointModel
-from mm_sim.integrator import ExponentialIntegrator
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.dynamics import JointModel
+from mm_sim.model.integrator import ExponentialIntegrator
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 
 def profile(k: int) -> tuple[float, float]:
@@ -80,8 +80,8 @@ def node_tick_seconds(seconds: float) -> tuple[float, float]:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from mm_sim.plant_node import PlantNode
-    from mm_sim.scripted_demo import ScriptedCommander
+    from mm_sim.node.plant_node import PlantNode
+    from mm_sim.node.scripted_demo import ScriptedCommander
 
     plant = PlantNode(
         namespace="/bench_node", parameter_overrides=[Parameter("duration", value=seconds)]
@@ -112,7 +112,7 @@ def ping_pong_tick_seconds(ticks: int, executor: str = "single") -> float:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from mm_control.graph import make_executor
+    from mm_control.runs.graph import make_executor
     from mm_msgs_py import topics
     from mm_msgs_py.qos import qos_for
 

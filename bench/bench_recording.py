@@ -27,9 +27,9 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from mm_control import analysis
-from mm_control.graph import LockstepGraph
-from mm_control.scenarios import pick_and_place
-from mm_msgs_py.recorder_node import RecorderNode
+from mm_control.bags.recorder_node import RecorderNode
+from mm_control.runs.graph import LockstepGraph
+from mm_control.runs.scenarios import pick_and_place
 
 
 def run(seconds: float, bag: Path | None, tag: str, executor: str) -> tuple[float, int]:

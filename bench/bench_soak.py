@@ -9,7 +9,7 @@ its own process (logs in OUT/<node>.log), like ``mm_arm run --realtime``. This p
 pick-and-place cycles on the wall clock (one cycle ~12 s: hold, payload 2 kg, goal 40 deg in
 1.5 s, payload 0.35 kg, goal 140 deg in 1.5 s) and injects one fault per cycle at a random
 moment (numpy ``default_rng(seed)``: kind and magnitude drawn from all the kinds of
-``mm_sim.faults``); ~2 s after each fault it calls every reset service (both supervisors, the
+``mm_sim.model.faults``); ~2 s after each fault it calls every reset service (both supervisors, the
 plant's amplifiers) and goes on with the cycle (a supervisor still tripped before a goal is
 reset first: the planner refuses goals while the tracking supervisor is tripped). After
 ``--minutes`` it stops the plant first, then the planner and controllers, then the recorder
@@ -58,11 +58,11 @@ from soak_results import (  # noqa: E402 - bench/ is the script's folder
 from mm_msgs_py import topics  # noqa: E402
 
 NODES = (  # (log name, module); started in this order (the plant last, once all listen)
-    ("recorder", "mm_msgs_py.recorder_node"),
-    ("planner", "mm_control.planner_node"),
-    ("tracking", "mm_control.tracking_node"),
-    ("balancing", "mm_control.balancing_node"),
-    ("plant", "mm_sim.plant_node"),
+    ("recorder", "mm_control.bags.recorder_node"),
+    ("planner", "mm_control.nodes.planner_node"),
+    ("tracking", "mm_control.nodes.tracking_node"),
+    ("balancing", "mm_control.nodes.balancing_node"),
+    ("plant", "mm_sim.node.plant_node"),
 )
 REPORTING = ("plant", "tracking", "balancing")  # nodes that print "[mm_arm] published"
 FEEDBACK_SUBSCRIBERS = 4  # recorder, planner, two controllers: the plant waits for them
@@ -91,7 +91,7 @@ def cycle_steps() -> list[tuple[float, str, float]]:
 
 def random_fault(rng: Any) -> dict[str, Any]:
     """One fault mapping (``inject_fault``), kind and magnitude drawn from ``rng``."""
-    from mm_sim.faults import KINDS
+    from mm_sim.model.faults import KINDS
 
     kind = str(rng.choice(KINDS))
     motor = str(rng.choice(("micro", "macro")))
@@ -386,7 +386,7 @@ def main() -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from mm_sim.params import LinkParams
+    from mm_sim.model.params import LinkParams
 
     payload = 0.35
     params = {

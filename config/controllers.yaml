@@ -1,6 +1,6 @@
 # Our best controller: the built-in defaults of mm_tracking_controller and
 # mm_balancing_controller (a test keeps this file equal to
-# mm_control.controller_config.default_config()).
+# mm_control.laws.controller_config.default_config()).
 # Feedback linearization (micro Kp 2500, Kd 100; macro Kp 400, Kd 40 behind a 20 rad/s nut
 # reference filter) with least-squares payload estimation (200/(s+200), 0.2 s forgetting).
 #   ros2 run mm_arm mm_tracking_controller --ros-args --params-file config/controllers.yaml

@@ -1,6 +1,6 @@
 # The report's chapter-5 choice: feedback linearization + sliding-mode payload estimation,
 # Kp = diag(49, 16), Kd = diag(14, 8), lambda = (1, 0.1), the 10/(s+10) estimator filter
-# (a test keeps this file equal to mm_control.controller_config.report_chapter5_config()).
+# (a test keeps this file equal to mm_control.laws.controller_config.report_chapter5_config()).
 # Two additions the report does not specify: a boundary layer on the relay and a nut
 # reference filter (see mm_control/controller_config.py).
 /**:

@@ -10,6 +10,8 @@ controllers and the recorder in one process on one executor, lockstep, faster th
 time, with a progress line (plant time / end time, real-time factor); then prints the analysis
 summary and writes the bag (OUT_DIR/bag) and the plots (OUT_DIR/plots). ``--realtime`` runs the
 same nodes as separate processes on the wall clock instead.
+
+cli: the top room; it may import every other one, and none imports it.
 """
 
 from __future__ import annotations
@@ -18,9 +20,10 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
-from mm_control.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
+from mm_control.runs.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
 
 DEFAULT_SCENARIO = "scenarios/pick_and_place.yaml"
 
@@ -40,7 +43,7 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     import rclpy
     from rclpy.parameter import Parameter
 
-    from mm_control.graph import LockstepGraph
+    from mm_control.runs.graph import LockstepGraph
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
@@ -48,7 +51,7 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     try:
         extra = []
         if bag is not None:
-            from mm_msgs_py.recorder_node import RecorderNode
+            from mm_control.bags.recorder_node import RecorderNode
 
             params = [Parameter("output", value=str(bag)), Parameter("use_sim_time", value=True)]
             if spec.record.topics:
@@ -120,7 +123,7 @@ def run_variants(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) ->
 def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
     """Run one scenario (no variants), then analyse and plot its bag."""
     if args.realtime:
-        from mm_control.realtime import run_realtime
+        from mm_control.runs.realtime import run_realtime
 
         try:
             bag = run_realtime(spec, out_dir, record=not args.no_record)
@@ -142,7 +145,7 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
     print(analysis.format_report(report))
     (out_dir / "report.json").write_text(analysis.report_to_json(report))
     if not args.no_plots:
-        from mm_control.plots import make_plots
+        from mm_control.analysis.plots import make_plots
 
         plots = make_plots(run, out_dir / "plots")
         print(f"plots: {len(plots)} PNG files in {out_dir / 'plots'}")
@@ -150,20 +153,78 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_analyze(argv: list[str]) -> int:
-    from mm_control.analysis import main_analyze
+def main_analyze(argv: Sequence[str] | None = None) -> int:
+    """analyze BAG [--json OUT] [--plots DIR] [--namespace NS]"""
+    ap = argparse.ArgumentParser(
+        prog="mm_arm analyze", description="Analyse a recorded run: print the summary table."
+    )
+    ap.add_argument("bag", help="rosbag2 directory (metadata.yaml + .mcap)")
+    ap.add_argument("--json", metavar="OUT", help="write the full report as JSON ('-': stdout)")
+    ap.add_argument("--plots", metavar="DIR", help="write the figures (PNG) into DIR")
+    ap.add_argument("--namespace", metavar="NS", help="the run's namespace (default: detect)")
+    args = ap.parse_args(argv)
+    from mm_control.analysis import analyze, format_report, load_run, report_to_json
+    from mm_control.bags.run_data import BagError
+    from mm_msgs_py.messages import MessageFormatError
 
-    return main_analyze(argv)
+    try:
+        t0 = time.perf_counter()
+        run = load_run(args.bag, args.namespace)
+        report = analyze(run)
+    except (BagError, MessageFormatError, FileNotFoundError) as err:
+        print(f"mm_arm analyze: {err}", file=sys.stderr)
+        return 2
+    print(format_report(report))
+    if args.json:
+        text = report_to_json(report)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(text + "\n")
+            print(f"\nreport written to {args.json}")
+    if args.plots:
+        from mm_control.analysis.plots import make_plots
+
+        paths = make_plots(run, args.plots)
+        print(f"\n{len(paths)} figures written to {args.plots}")
+    print(f"(analysed in {time.perf_counter() - t0:.2f} s)", file=sys.stderr)
+    return 0
 
 
-def cmd_compare(argv: list[str]) -> int:
-    from mm_control.analysis import main_compare
+def main_compare(argv: Sequence[str] | None = None) -> int:
+    """compare BAG_A BAG_B [--plots DIR] [--names A B] [--namespace NS]"""
+    ap = argparse.ArgumentParser(
+        prog="mm_arm compare", description="Two recorded runs side by side."
+    )
+    ap.add_argument("bag_a")
+    ap.add_argument("bag_b")
+    ap.add_argument("--plots", metavar="DIR", help="write overlaid figures (PNG) into DIR")
+    ap.add_argument("--names", nargs=2, metavar=("A", "B"), help="labels (default: bag names)")
+    ap.add_argument("--namespace", metavar="NS", help="namespace of both runs (default: detect)")
+    args = ap.parse_args(argv)
+    from mm_control.analysis import analyze, compare, load_run
+    from mm_control.bags.run_data import BagError
+    from mm_msgs_py.messages import MessageFormatError
 
-    return main_compare(argv)
+    names = args.names or [Path(args.bag_a).name, Path(args.bag_b).name]
+    try:
+        run_a = load_run(args.bag_a, args.namespace)
+        run_b = load_run(args.bag_b, args.namespace)
+    except (BagError, MessageFormatError, FileNotFoundError) as err:
+        print(f"mm_arm compare: {err}", file=sys.stderr)
+        return 2
+    print(compare(analyze(run_a), analyze(run_b), names))
+    if args.plots:
+        from mm_control.analysis.plots import compare_plots
+
+        paths = compare_plots(run_a, run_b, args.plots, names)
+        print(f"\n{len(paths)} figures written to {args.plots}")
+    return 0
 
 
 def cmd_repair(argv: list[str]) -> int:
-    from mm_msgs_py.bag_repair import main as repair_main
+    from mm_control.bags.repair import main as repair_main
 
     return repair_main(argv)
 
@@ -171,7 +232,7 @@ def cmd_repair(argv: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("analyze", "compare", "repair"):
-        return {"analyze": cmd_analyze, "compare": cmd_compare, "repair": cmd_repair}[argv[0]](
+        return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
         )
     ap = argparse.ArgumentParser(prog="mm_arm", description=__doc__.splitlines()[0])

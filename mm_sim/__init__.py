@@ -1,3 +1,5 @@
-"""The plant: a ROS-free model of the macro-micro joint (mechanics, electrics, amplifiers,
-sensors) in ``params``, ``dynamics``, ``integrator``, ``amplifier``, ``sensors``, ``plant``, and
-the plant-emulator node in ``plant_node``."""
+"""The plant: the emulated hardware of one macro-micro joint.
+
+Rooms: ``model`` (the ROS-free physics: parameters, dynamics, integrator, amplifiers, sensors,
+faults, the plant) and ``node`` (the ``mm_plant`` ROS node that runs the model on the graph).
+"""

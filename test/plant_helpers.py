@@ -6,7 +6,7 @@ import math
 import random
 
 from mm_msgs_py.messages import GroundTruth
-from mm_sim.params import PlantParams, SensorParams
+from mm_sim.model.params import PlantParams, SensorParams
 
 QUIET_SENSORS = SensorParams(back_emf_noise_std=0.0, current_noise_std=0.0)
 ELECTRICAL_MODELS = ("inductive", "quasi_static")

@@ -11,8 +11,8 @@ import pytest
 from plant_helpers import ELECTRICAL_MODELS, nut_holding_voltage, quiet_params
 
 from mm_msgs_py.messages import GroundTruth
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 V_MAX = 27.5
 I_SURGE = 6.0

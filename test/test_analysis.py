@@ -1,6 +1,6 @@
-"""Bag analysis (mm_control.analysis, mm_control.plots) on real bags of real closed-loop runs.
+"""Bag analysis (mm_control.analysis and its plots) on real bags of real closed-loop runs.
 
-The bags are written by ``mm_control.bag_synth`` from ROS-free closed-loop runs (the plant, the
+The bags are written by ``mm_control.bags.synth`` from ROS-free closed-loop runs (the plant, the
 controllers, the graph's topics, types, stamps and lockstep log times, CDR through the rosbags
 typestore) and read back by ``analysis.load_run`` through rosbags' AnyReader. The same run is
 analysed from memory (``run_from_result``): every metric must agree to 1e-9.
@@ -19,15 +19,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mm_control import analysis, metrics
+from mm_control import analysis, cli
 from mm_control.analysis import BagError, analyze, load_run, run_from_result
-from mm_control.bag_synth import RunBagWriter, write_run_bag
-from mm_control.closed_loop import run_closed_loop
-from mm_control.controller_config import default_config, report_chapter5_config
-from mm_control.planner import CubicPlan
-from mm_control.scenarios import DEG, chapter5_move, pick_and_place
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_control.bags.synth import RunBagWriter, write_run_bag
+from mm_control.laws.controller_config import default_config, report_chapter5_config
+from mm_control.laws.planner import CubicPlan
+from mm_control.runs.closed_loop import run_closed_loop
+from mm_control.runs.scenarios import DEG, chapter5_move, pick_and_place
+from mm_msgs_py import metrics
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 TOL = 1e-9
 PERIOD = 0.001
@@ -344,7 +345,7 @@ def test_the_report_is_strict_json_and_the_tables_read(chapter5, pick_place) -> 
 
 
 def test_plots_are_written_one_per_concern(chapter5, pick_place, tmp_path) -> None:
-    from mm_control.plots import compare_plots, make_plots
+    from mm_control.analysis.plots import compare_plots, make_plots
 
     run_a, run_b = load_run(chapter5[0]), load_run(pick_place[0])
     paths = make_plots(run_b, tmp_path / "one")
@@ -371,19 +372,19 @@ def test_plots_are_written_one_per_concern(chapter5, pick_place, tmp_path) -> No
 
 def test_the_command_line_entry_points(chapter5, pick_place, tmp_path, capsys) -> None:
     out_json = tmp_path / "report.json"
-    assert analysis.main_analyze([str(chapter5[0]), "--json", str(out_json)]) == 0
+    assert cli.main_analyze([str(chapter5[0]), "--json", str(out_json)]) == 0
     printed = capsys.readouterr().out
     assert "Hardware ratings" in printed and out_json.exists()
     assert json.loads(out_json.read_text())["samples"] == 5501
-    assert analysis.main_compare([str(chapter5[0]), str(pick_place[0]), "--names", "a", "b"]) == 0
+    assert cli.main_compare([str(chapter5[0]), str(pick_place[0]), "--names", "a", "b"]) == 0
     assert "b - a" in capsys.readouterr().out
-    assert analysis.main_analyze([str(tmp_path / "missing")]) == 2
+    assert cli.main_analyze([str(tmp_path / "missing")]) == 2
 
 
 def test_analysis_and_plots_do_not_import_ros() -> None:
     code = (
-        "import sys, mm_control.analysis, mm_control.plots, mm_control.bag_synth, "
-        "mm_control.metrics; assert 'rclpy' not in sys.modules, 'rclpy imported'"
+        "import sys, mm_control.analysis, mm_control.analysis.plots, mm_control.bags.synth, "
+        "mm_msgs_py.metrics; assert 'rclpy' not in sys.modules, 'rclpy imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -396,8 +397,8 @@ def test_a_bag_recorded_from_the_ros_graph_gives_the_graphs_own_signals(
     analysis' signals on the sample grid are the graph's own record of the run, exactly."""
     from rclpy.parameter import Parameter
 
-    from mm_control.graph import LockstepGraph
-    from mm_msgs_py.recorder_node import RecorderNode
+    from mm_control.bags.recorder_node import RecorderNode
+    from mm_control.runs.graph import LockstepGraph
 
     bag = tmp_path / "graph"
     recorder = RecorderNode(

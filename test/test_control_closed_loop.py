@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from mm_control.closed_loop import ClosedLoopResult
-from mm_control.controller_config import default_config, report_chapter5_config
-from mm_control.scenarios import balance_point, chapter5_move, pick_and_place, run_scenario
+from mm_control.laws.controller_config import default_config, report_chapter5_config
+from mm_control.runs.closed_loop import ClosedLoopResult
+from mm_control.runs.scenarios import balance_point, chapter5_move, pick_and_place, run_scenario
 
 DEG = math.pi / 180.0
 MICRO_RATING, MACRO_RATING = 0.00697, 0.0933

@@ -9,7 +9,7 @@ import random
 import numpy as np
 import pytest
 
-from mm_control.estimators import (
+from mm_control.laws.estimators import (
     EstimatorConfig,
     EstimatorInput,
     FixedEstimator,
@@ -17,8 +17,8 @@ from mm_control.estimators import (
     SlidingModeEstimator,
     make_estimator,
 )
-from mm_control.measurement import Measurement
-from mm_control.model import VoltageModel
+from mm_control.laws.measurement import Measurement
+from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import ParameterError
 
 MODEL = VoltageModel()

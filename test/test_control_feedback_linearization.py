@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mm_control.feedback_linearization import (
+from mm_control.laws.feedback_linearization import (
     AxisGains,
     AxisReference,
     FeedbackLinearization,
 )
-from mm_control.model import VoltageModel
-from mm_sim.dynamics import JointModel
-from mm_sim.params import PlantParams
+from mm_control.laws.model import VoltageModel
+from mm_sim.model.dynamics import JointModel
+from mm_sim.model.params import PlantParams
 
 PARAMS = PlantParams(electrical_model="quasi_static")
 KG = PARAMS.transmission.micro_gear_ratio

@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_control.closed_loop import ClosedLoopResult
-from mm_control.controller_config import linear_scheme_config
-from mm_control.linear_schemes import SCHEMES
-from mm_control.scenarios import balance_point, chapter5_move, run_scenario
+from mm_control.laws.controller_config import linear_scheme_config
+from mm_control.laws.linear_schemes import SCHEMES
+from mm_control.runs.closed_loop import ClosedLoopResult
+from mm_control.runs.scenarios import balance_point, chapter5_move, run_scenario
 
 GEAR = 410.0  # link torque = k_g k_i I_m
 SURGE_CURRENT = 6.0 * (1 + 1e-9)  # A

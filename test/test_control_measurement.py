@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from mm_control.measurement import MeasurementConfig, MeasurementProcessor
+from mm_control.laws.measurement import MeasurementConfig, MeasurementProcessor
 from mm_msgs_py.messages import MotorFeedback
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError

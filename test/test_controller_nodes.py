@@ -16,11 +16,11 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from mm_control.balancing_node import BalancingNode  # noqa: E402
-from mm_control.controller_config import default_config, report_chapter5_config  # noqa: E402
-from mm_control.planner import ViaPoint, plan_cubic  # noqa: E402
-from mm_control.planner_node import plan_to_knots  # noqa: E402
-from mm_control.tracking_node import TrackingNode  # noqa: E402
+from mm_control.laws.controller_config import default_config, report_chapter5_config  # noqa: E402
+from mm_control.laws.planner import ViaPoint, plan_cubic  # noqa: E402
+from mm_control.nodes.balancing_node import BalancingNode  # noqa: E402
+from mm_control.nodes.planner_node import plan_to_knots  # noqa: E402
+from mm_control.nodes.tracking_node import TrackingNode  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.messages import MotorFeedback  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402

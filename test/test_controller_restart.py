@@ -41,7 +41,7 @@ from mm_msgs_py.messages import (  # noqa: E402
 )
 from mm_msgs_py.qos import qos_for  # noqa: E402
 from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed  # noqa: E402
-from mm_sim.params import PlantParams  # noqa: E402
+from mm_sim.model.params import PlantParams  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 
@@ -174,14 +174,14 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
     )
     procs = {
         "tracking": _start(
-            "mm_control.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
+            "mm_control.nodes.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
         ),
         "balancing": _start(
-            "mm_control.balancing_node", ns, logs["balancing"], period, AGE, *KNOWN_PAYLOAD
+            "mm_control.nodes.balancing_node", ns, logs["balancing"], period, AGE, *KNOWN_PAYLOAD
         ),
-        "planner": _start("mm_control.planner_node", ns, logs["planner"]),
+        "planner": _start("mm_control.nodes.planner_node", ns, logs["planner"]),
         "plant": _start(
-            "mm_sim.plant_node",
+            "mm_sim.node.plant_node",
             ns,
             logs["plant"],
             "mode:=realtime",
@@ -261,7 +261,7 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
         # commands clear the watchdog (the crash was the one trip) and drive the micro again.
         restarted = time.monotonic()
         procs["tracking (restarted)"] = _start(
-            "mm_control.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
+            "mm_control.nodes.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
         )
         assert wait(lambda: watcher.watchdog() == "False", 20.0), why()
         cleared_after = time.monotonic() - restarted

@@ -11,8 +11,8 @@ from plant_helpers import ELECTRICAL_MODELS, QUIET_SENSORS, dithered_voltages
 
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_msgs_py.units import Transmission
-from mm_sim.params import InitialConditions, PlantParams, SensorParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.params import InitialConditions, PlantParams, SensorParams
+from mm_sim.model.plant import JointPlant
 
 TWO_PI = 2.0 * math.pi
 INITIAL = InitialConditions(link_angle=math.radians(90), nut_position=0.15, payload_mass=2.0)

@@ -14,8 +14,8 @@ import pytest
 from plant_helpers import ELECTRICAL_MODELS, dithered_voltages
 from scipy.integrate import solve_ivp
 
-from mm_sim.dynamics import BETA, THETA, JointModel
-from mm_sim.params import PlantParams
+from mm_sim.model.dynamics import BETA, THETA, JointModel
+from mm_sim.model.params import PlantParams
 
 PERIOD = 1e-3
 REL_TOL = 1e-6  # of the energy put in

@@ -23,9 +23,9 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from mm_control.graph import LockstepGraph  # noqa: E402
-from mm_control.scenario_file import load_scenario  # noqa: E402
-from mm_control.supervisor import OK, STOPPING, ZEROED  # noqa: E402
+from mm_control.laws.supervisor import OK, STOPPING, ZEROED  # noqa: E402
+from mm_control.runs.graph import LockstepGraph  # noqa: E402
+from mm_control.runs.scenario_file import load_scenario  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
 
@@ -287,7 +287,7 @@ def test_the_analysis_measures_lost_samples_against_the_plan_in_force(tmp_path):
     """With all feedback lost mid-move the controller answers nothing (no ~/state): the error
     there is phi against the plan the controller follows, not against its last reference."""
     from mm_control import analysis
-    from mm_control.run_signals import signals
+    from mm_control.analysis.run_signals import signals
 
     scenario = tmp_path / "loss.yaml"
     scenario.write_text(
@@ -342,10 +342,10 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from mm_control.balancing_node import BalancingNode
-    from mm_control.tracking_node import TrackingNode
+    from mm_control.nodes.balancing_node import BalancingNode
+    from mm_control.nodes.tracking_node import TrackingNode
     from mm_msgs_py.messages import stamp_to_ns
-    from mm_sim.plant_node import PlantNode
+    from mm_sim.node.plant_node import PlantNode
 
     period_ns = 2_000_000
     plant = PlantNode(

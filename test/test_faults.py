@@ -1,5 +1,5 @@
 """Fault injection and the safety supervisor, ROS-free: each fault does what the table in
-``mm_sim.faults`` says, reproducibly, and the supervisor's rules trip where documented."""
+``mm_sim.model.faults`` says, reproducibly, and the supervisor's rules trip where documented."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from mm_control.measurement import MeasurementProcessor
-from mm_control.supervisor import OK, STOPPING, ZEROED, SafetySupervisor, SupervisorConfig
+from mm_control.laws.measurement import MeasurementProcessor
+from mm_control.laws.supervisor import OK, STOPPING, ZEROED, SafetySupervisor, SupervisorConfig
 from mm_msgs_py.messages import MotorFeedback
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
-from mm_sim.faults import Fault, FaultInjector, parse_faults
-from mm_sim.params import AmplifierParams, InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.faults import Fault, FaultInjector, parse_faults
+from mm_sim.model.params import AmplifierParams, InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 DEG = math.pi / 180.0
 
@@ -237,7 +237,7 @@ def test_supervisor_zeroes_when_a_controlled_stop_cannot_hold():
 
 
 def test_after_a_reset_outside_the_range_the_arm_may_be_brought_back():
-    from mm_control.planner import CubicPlan, ViaPoint, replan
+    from mm_control.laws.planner import CubicPlan, ViaPoint, replan
 
     sup = SafetySupervisor(SupervisorConfig(range_margin=5 * DEG), TR)
     assert judge(sup, [sample(0, counts_at(170 * DEG))], None)[0].mode == STOPPING
@@ -252,7 +252,8 @@ def test_after_a_reset_outside_the_range_the_arm_may_be_brought_back():
 
 
 def test_fault_responses_measure_the_error_the_recovery_and_the_verdict():
-    from mm_control.fault_report import FaultRecord, SafetyRecord, fault_responses
+    from mm_control.analysis.fault_report import fault_responses
+    from mm_control.bags.events import FaultRecord, SafetyRecord
 
     t = np.arange(0, 5.0, 0.001)
     error = np.zeros_like(t)
@@ -275,7 +276,8 @@ def test_fault_responses_measure_the_error_the_recovery_and_the_verdict():
 
 def test_a_trip_is_the_answer_to_the_latest_fault_started_before_it():
     """A fault ended 0.5 s before another one starts does not get the other one's trip."""
-    from mm_control.fault_report import FaultRecord, SafetyRecord, fault_responses
+    from mm_control.analysis.fault_report import fault_responses
+    from mm_control.bags.events import FaultRecord, SafetyRecord
 
     t = np.arange(0, 3.0, 0.001)
     faults = [

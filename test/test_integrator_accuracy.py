@@ -11,10 +11,10 @@ from plant_helpers import ELECTRICAL_MODELS, dithered_voltages, quiet_params
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from mm_sim.dynamics import BETA, THETA, JointModel
-from mm_sim.integrator import N_INPUTS, ExponentialIntegrator, _StepMatrices
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.dynamics import BETA, THETA, JointModel
+from mm_sim.model.integrator import N_INPUTS, ExponentialIntegrator, _StepMatrices
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 PERIOD = 1e-3
 MASS = 2.0

@@ -56,7 +56,7 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        for module in ("mm_control.tracking_node", "mm_control.balancing_node")
+        for module in ("mm_control.nodes.tracking_node", "mm_control.nodes.balancing_node")
     ]
     user = User(namespace)
     ex = SingleThreadedExecutor()
@@ -68,7 +68,7 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
                 [
                     sys.executable,
                     "-m",
-                    "mm_sim.plant_node",
+                    "mm_sim.node.plant_node",
                     *ns,
                     "-p",
                     "payload_mass:=1.0",
@@ -85,7 +85,7 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         time.sleep(1.0)
         procs.append(
             subprocess.Popen(
-                [sys.executable, "-m", "mm_control.planner_node", *ns],
+                [sys.executable, "-m", "mm_control.nodes.planner_node", *ns],
                 env=env,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
@@ -134,11 +134,11 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         )
 
     procs = {
-        "tracking": start("mm_control.tracking_node"),
-        "balancing": start("mm_control.balancing_node"),
-        "planner": start("mm_control.planner_node"),
+        "tracking": start("mm_control.nodes.tracking_node"),
+        "balancing": start("mm_control.nodes.balancing_node"),
+        "planner": start("mm_control.nodes.planner_node"),
         "plant": start(
-            "mm_sim.plant_node",
+            "mm_sim.node.plant_node",
             "peer_timeout:=60.0",
             "payload_mass:=0.35",
             "initial_nut_position:=0.0322066",
@@ -158,7 +158,7 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         waiting_at = user.truth.stamp_ns
         spin_until(ex, lambda: False, 1.0)
         assert user.truth.stamp_ns == waiting_at  # the plant waits for the dead peer
-        procs["tracking (restarted)"] = start("mm_control.tracking_node")
+        procs["tracking (restarted)"] = start("mm_control.nodes.tracking_node")
         assert spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
         assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
     finally:

@@ -16,11 +16,11 @@ from mm_msgs_py.shm_cleanup import in_use_by_others, mapped_segments
 pytest.importorskip("rclpy")
 
 MODULES = [
-    "mm_sim.plant_node",
-    "mm_control.planner_node",
-    "mm_control.tracking_node",
-    "mm_control.balancing_node",
-    "mm_msgs_py.recorder_node",
+    "mm_sim.node.plant_node",
+    "mm_control.nodes.planner_node",
+    "mm_control.nodes.tracking_node",
+    "mm_control.nodes.balancing_node",
+    "mm_control.bags.recorder_node",
 ]
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
-from mm_sim.params import (
+from mm_sim.model.params import (
     AmplifierParams,
     HardStops,
     InitialConditions,

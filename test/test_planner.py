@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mm_control.planner import (
+from mm_control.laws.planner import (
     CubicPlan,
     PlannerLimits,
     PlanningError,
@@ -138,7 +138,7 @@ def test_limits_are_configurable() -> None:
 def test_peak_speed_of_a_rest_to_rest_cubic_is_one_and_a_half_times_the_mean():
     import math
 
-    from mm_control.planner import PlannerLimits, PlanningError, ViaPoint, plan_cubic
+    from mm_control.laws.planner import PlannerLimits, PlanningError, ViaPoint, plan_cubic
 
     plan = plan_cubic(0.0, math.radians(40.0), 0.0, [ViaPoint(math.radians(140.0), 1.5)])
     t, v = plan.peak_speed()

@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from mm_control.planner_node import PlannerNode, knots_to_plan  # noqa: E402
+from mm_control.nodes.planner_node import PlannerNode, knots_to_plan  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.messages import (  # noqa: E402
     GoalPoint,

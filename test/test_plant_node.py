@@ -17,10 +17,10 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from mm_msgs_py.node_runtime import PeerTimeoutError  # noqa: E402
 from mm_msgs_py.validation import ParameterError  # noqa: E402
-from mm_sim.params import InitialConditions, PlantParams  # noqa: E402
-from mm_sim.plant import JointPlant  # noqa: E402
-from mm_sim.plant_node import PlantNode  # noqa: E402
-from mm_sim.scripted_demo import ScriptedCommander, demo_profile  # noqa: E402
+from mm_sim.model.params import InitialConditions, PlantParams  # noqa: E402
+from mm_sim.model.plant import JointPlant  # noqa: E402
+from mm_sim.node.plant_node import PlantNode  # noqa: E402
+from mm_sim.node.scripted_demo import ScriptedCommander, demo_profile  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 
@@ -93,7 +93,7 @@ def test_a_peer_that_stops_answering_is_named(namespace, executor):
     assert "macro_motor/voltage_command" in str(err.value)
     assert "micro_motor/voltage_command" not in str(err.value)
     assert plant.plant.time == pytest.approx(0.010, abs=1e-12), "stopped at the silent sample"
-    assert plant.resends >= 3, "the pending sample was re-sent while waiting"
+    assert plant.stepping.resends >= 3, "the pending sample was re-sent while waiting"
 
 
 def test_payload_mass_is_settable_at_run_time_and_bad_values_are_rejected(namespace, executor):
@@ -160,7 +160,7 @@ def test_realtime_mode_holds_commands_and_the_watchdog_zeroes_the_amplifiers(nam
     commander.destroy_node()
     spin_until(executor, lambda: False, 0.5)
     truth = plant.plant.ground_truth
-    assert plant.watchdog_trips == 1
+    assert plant.stepping.watchdog_trips == 1
     assert truth.micro_voltage_applied == 0.0 and truth.macro_voltage_applied == 0.0
 
 
@@ -175,7 +175,7 @@ def test_realtime_mode_holds_commands_and_the_watchdog_zeroes_the_amplifiers(nam
 )
 def test_a_bad_command_line_exits_2_with_the_reason(args, fragment):
     proc = subprocess.run(
-        [sys.executable, "-m", "mm_sim.plant_node", "--ros-args", *args],
+        [sys.executable, "-m", "mm_sim.node.plant_node", "--ros-args", *args],
         env=dict(os.environ),
         capture_output=True,
         text=True,
@@ -187,7 +187,7 @@ def test_a_bad_command_line_exits_2_with_the_reason(args, fragment):
 
 def test_plant_process_with_a_bad_parameter_exits_2_naming_it():
     proc = subprocess.run(
-        [sys.executable, "-m", "mm_sim.plant_node", "--ros-args", "-p", "payload_mass:=9.0"],
+        [sys.executable, "-m", "mm_sim.node.plant_node", "--ros-args", "-p", "payload_mass:=9.0"],
         env=dict(os.environ),
         capture_output=True,
         text=True,

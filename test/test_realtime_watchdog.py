@@ -25,8 +25,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.messages import GroundTruth  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
-from mm_sim.plant_node import PlantNode  # noqa: E402
-from mm_sim.scripted_demo import ScriptedCommander  # noqa: E402
+from mm_sim.node.plant_node import PlantNode  # noqa: E402
+from mm_sim.node.scripted_demo import ScriptedCommander  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 
@@ -58,16 +58,16 @@ def test_a_stopped_controller_trips_the_watchdog_and_its_return_clears_it(namesp
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
     procs = {
         "tracking": subprocess.Popen(
-            [sys.executable, "-m", "mm_control.tracking_node", *ns], **quiet
+            [sys.executable, "-m", "mm_control.nodes.tracking_node", *ns], **quiet
         ),
         "balancing": subprocess.Popen(
-            [sys.executable, "-m", "mm_control.balancing_node", *ns], **quiet
+            [sys.executable, "-m", "mm_control.nodes.balancing_node", *ns], **quiet
         ),
         "plant": subprocess.Popen(
             [
                 sys.executable,
                 "-m",
-                "mm_sim.plant_node",
+                "mm_sim.node.plant_node",
                 *ns,
                 "-p",
                 "mode:=realtime",
@@ -140,7 +140,7 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
     executor.add_node(commander)
 
     def wall(g: GroundTruth) -> float:  # w_(k+1) of the period that ends at this sample
-        return plant._rt_start_wall + g.stamp_ns * 1e-9
+        return plant.stepping.start_wall + g.stamp_ns * 1e-9
 
     def driven(g: GroundTruth) -> bool:
         return all(
@@ -157,7 +157,7 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
         return len(periods) >= 100 and all(driven(g) for g in periods[-100:])
 
     assert spin_until(executor, steady, 60.0), "the commands never drove the plant steadily"
-    trips_before, overruns_before = plant.watchdog_trips, plant.overruns
+    trips_before, overruns_before = plant.stepping.watchdog_trips, plant.stepping.overruns
     stall_start = time.monotonic()
     time.sleep(0.5)  # the plant's process stalls: no tick runs and no command is taken in
     stall_end = time.monotonic()
@@ -166,7 +166,7 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
         executor, lambda: steady() and wall(periods[-100]) >= stall_end + 0.1, 60.0
     ), "the commands did not drive the plant again after the stall"
 
-    assert plant.overruns > overruns_before, "the stall was caught up (an overrun)"
+    assert plant.stepping.overruns > overruns_before, "the stall was caught up (an overrun)"
     stamps = [g.stamp_ns for g in periods]
     assert stamps == [(k + 1) * 2_000_000 for k in range(len(stamps))], "every period, once"
     before = [g for g in periods if stall_start - 0.2 <= wall(g) <= stall_start]
@@ -183,4 +183,4 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
     ]
     assert not powered, f"{len(powered)} periods of the stall powered [ms, V, V]: {powered[:5]}"
     assert all(driven(g) for g in after), "after the stall the commands were applied again"
-    assert plant.watchdog_trips == trips_before + 1, "the stall was one watchdog trip"
+    assert plant.stepping.watchdog_trips == trips_before + 1, "the stall was one watchdog trip"

@@ -25,14 +25,14 @@ from ros_helpers import spin_until  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from std_msgs.msg import Float64, String  # noqa: E402
 
+from mm_control.bags.recorder_node import RecorderNode  # noqa: E402
+from mm_control.bags.repair import repair_bag  # noqa: E402
+from mm_control.bags.writer import BagWriter  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
-from mm_msgs_py.bag_repair import repair_bag  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
-from mm_msgs_py.recorder import BagWriter  # noqa: E402
-from mm_msgs_py.recorder_node import RecorderNode  # noqa: E402
 from mm_msgs_py.validation import ParameterError  # noqa: E402
-from mm_sim.plant_node import PlantNode  # noqa: E402
-from mm_sim.scripted_demo import ScriptedCommander, demo_profile  # noqa: E402
+from mm_sim.node.plant_node import PlantNode  # noqa: E402
+from mm_sim.node.scripted_demo import ScriptedCommander, demo_profile  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 MS = 1_000_000
@@ -121,7 +121,7 @@ def test_ten_second_lockstep_run_is_recorded_completely_in_sim_time(namespace, e
     samples = 10_001
     assert published[topics.CLOCK] == samples
     assert published[truth] == samples
-    assert published[feedback] == samples + plant.resends
+    assert published[feedback] == samples + plant.stepping.resends
     assert published[diagnostics] == 101
     assert published[micro] == published[macro] == len(commander.feedback) == samples
 
@@ -134,7 +134,9 @@ def test_ten_second_lockstep_run_is_recorded_completely_in_sim_time(namespace, e
     assert set(per_topic) == {recorder.resolve_topic_name(t) for t in topics.TOPIC_TYPES}, (
         "every graph topic, /clock absolute"
     )
-    assert total == sum(published[t] for t in recorded) == 5 * samples + 101 + plant.resends
+    assert (
+        total == sum(published[t] for t in recorded) == 5 * samples + 101 + plant.stepping.resends
+    )
 
     # rosbags reads and decodes every message; log times are sim times.
     messages = read_with_rosbags(bag)
@@ -164,7 +166,7 @@ def test_ten_second_lockstep_run_is_recorded_completely_in_sim_time(namespace, e
     print(
         f"\n10 s lockstep run: {total} messages in {run_wall:.1f} s wall "
         f"({total / run_wall:.0f} msg/s recorded), {recorder.bag.chunks_written} chunks, "
-        f"resends {plant.resends}; per topic {dict(expected)}"
+        f"resends {plant.stepping.resends}; per topic {dict(expected)}"
     )
 
 
@@ -199,10 +201,10 @@ def test_under_the_events_executor_the_recording_is_complete_and_in_sim_time(nam
         executor.shutdown()
     expected = {t: published[t] for t in recorder.received}
     assert recorder.written == expected
-    assert expected[f"{namespace}/{topics.MOTOR_FEEDBACK}"] == 1001 + plant.resends
+    assert expected[f"{namespace}/{topics.MOTOR_FEEDBACK}"] == 1001 + plant.stepping.resends
     assert metadata_counts(bag)[1] == expected
     messages = read_with_rosbags(bag)
-    assert len(messages) == sum(expected.values()) == 5 * 1001 + 11 + plant.resends
+    assert len(messages) == sum(expected.values()) == 5 * 1001 + 11 + plant.stepping.resends
     for topic, t, msg in messages:
         if hasattr(msg, "header"):
             assert t == stamp_ns(msg), f"{topic}: log time {t} != stamp {stamp_ns(msg)}"
@@ -265,7 +267,7 @@ def start_recorder(namespace: str, bag: Path) -> subprocess.Popen:
         [
             sys.executable,
             "-m",
-            "mm_msgs_py.recorder_node",
+            "mm_control.bags.recorder_node",
             "--ros-args",
             "-r",
             f"__ns:={namespace}",
@@ -354,8 +356,8 @@ def test_after_kill_9_the_repaired_bag_holds_a_prefix_of_what_was_published(
             proc.kill()
             proc.wait()
     assert not (bag / "metadata.yaml").exists(), "a killed recorder writes no metadata"
-    from mm_control.bag_reading import load_run
-    from mm_control.run_data import BagError
+    from mm_control.bags.reader import load_run
+    from mm_control.bags.run_data import BagError
 
     with pytest.raises(BagError, match="run `mm_arm repair"):  # the analysis says what to do
         load_run(bag)
@@ -436,7 +438,7 @@ def test_repair_command_line_reports_and_leaves_a_complete_bag_alone(tmp_path):
     writer.close()
     before = (bag / "ok.mcap").read_bytes()
     proc = subprocess.run(
-        [sys.executable, "-m", "mm_msgs_py.bag_repair", str(bag)],
+        [sys.executable, "-m", "mm_control.bags.repair", str(bag)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -445,7 +447,7 @@ def test_repair_command_line_reports_and_leaves_a_complete_bag_alone(tmp_path):
     assert "complete, nothing to repair (1 messages)" in proc.stdout
     assert (bag / "ok.mcap").read_bytes() == before
     proc = subprocess.run(
-        [sys.executable, "-m", "mm_msgs_py.bag_repair", str(tmp_path / "missing")],
+        [sys.executable, "-m", "mm_control.bags.repair", str(tmp_path / "missing")],
         capture_output=True,
         text=True,
         timeout=60,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mm_control.scenario_file import ScenarioError, config_dir, load_scenario
+from mm_control.runs.scenario_file import ScenarioError, config_dir, load_scenario
 
 SHIPPED = sorted((config_dir() / "scenarios").glob("*.yaml"))
 
@@ -90,7 +90,7 @@ def test_bad_scenarios_are_rejected_naming_the_problem(tmp_path, text, fragment)
 
 
 def test_fault_events_become_the_plants_faults_parameter(tmp_path):
-    from mm_sim.faults import parse_faults
+    from mm_sim.model.faults import parse_faults
 
     spec = load_scenario(
         write(

@@ -1,7 +1,7 @@
 """The issue's scenarios end to end: real nodes, real topics, real parameter files, lockstep.
 
 Plant (inductive, 512 cpt, back-EMF noise on, 1 kHz) + planner + tracking + balancing on one
-EventsExecutor in this process (``mm_control.graph.LockstepGraph``).
+EventsExecutor in this process (``mm_control.runs.graph.LockstepGraph``).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from mm_control.graph import run_graph  # noqa: E402
-from mm_control.scenarios import chapter5_move, pick_and_place  # noqa: E402
+from mm_control.runs.graph import run_graph  # noqa: E402
+from mm_control.runs.scenarios import chapter5_move, pick_and_place  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 CONFIG = Path(__file__).resolve().parents[1] / "config"

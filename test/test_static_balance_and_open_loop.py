@@ -14,8 +14,8 @@ import math
 import pytest
 from plant_helpers import ELECTRICAL_MODELS, nut_holding_voltage, quiet_params
 
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 MASSES = (0.35, 2.0)
 

@@ -18,7 +18,7 @@ from mm_msgs_py.messages import (
 )
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
-from mm_sim.params import MotorParams
+from mm_sim.model.params import MotorParams
 
 TWO_PI = 2.0 * math.pi
 TR = Transmission()

@@ -1,8 +1,8 @@
 """What each injected fault did to a run, and how the stack answered it.
 
-    records = fault_records(plant_faults_messages)      # from plant/faults (start / end)
-    safety = safety_records(node, safety_messages)      # from ~/safety of each controller
     responses = fault_responses(t, error, records, safety, period)
+
+(``records`` and ``safety`` as ``mm_control.bags.events`` reads them from a run.)
 
 For each fault: the window it acted in (start .. end; an instantaneous fault or a one-sample
 glitch: one period; a fault to the end of the run: to the last sample), the largest
@@ -18,36 +18,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
+
+from mm_control.bags.events import FaultRecord, SafetyRecord
 
 AFTER = 1.0  # s after a fault's window in which its aftermath is looked at
 RECOVERY_HOLD = 0.2  # s the error must stay in the band to count as recovered
 ONE_SHOT = ("payload_drop", "encoder_glitch")  # (a trip lasts until its amplifier reset)
-
-
-@dataclass(frozen=True)
-class FaultRecord:
-    """One injected fault as ``plant/faults`` reported it."""
-
-    index: int
-    kind: str
-    start: float  # s, stamp of the first sample it concerned
-    end: float  # s, stamp of the first sample after it (inf: it lasted to the end)
-    parameters: dict[str, str] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class SafetyRecord:
-    """A supervisor verdict (a trip or a reset) of one controller node."""
-
-    node: str
-    t: float
-    mode: str
-    event: str
-    reason: str
 
 
 @dataclass(frozen=True)
@@ -63,47 +42,6 @@ class FaultResponse:
     supervisor_mode: str  # the first verdict after the start ("ok": none)
     supervisor_delay: float | None  # s from the start to that verdict
     supervisor_reason: str
-
-
-def _values(status: Any) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
-
-
-def _stamp(msg: Any) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def fault_records(messages: Sequence[Any]) -> list[FaultRecord]:
-    """Pair the start and end events of ``plant/faults`` messages (DiagnosticArray)."""
-    starts: dict[int, tuple[float, str, dict[str, str]]] = {}
-    ends: dict[int, float] = {}
-    for msg in messages:
-        at = _stamp(msg)  # the sample's stamp: the run's time base (``at`` is plant time)
-        for st in msg.status:
-            v = _values(st)
-            index = int(v["index"])
-            if st.message == "start":
-                params = {k: x for k, x in v.items() if k not in ("event", "index", "at")}
-                starts[index] = (at, v.get("kind", "?"), params)
-            elif st.message == "end":
-                ends[index] = at
-    return [
-        FaultRecord(i, kind, at, ends.get(i, math.inf), params)
-        for i, (at, kind, params) in sorted(starts.items())
-    ]
-
-
-def safety_records(node: str, messages: Sequence[Any]) -> list[SafetyRecord]:
-    out = []
-    for msg in messages:
-        for st in msg.status:
-            v = _values(st)
-            out.append(
-                SafetyRecord(
-                    node, _stamp(msg), v.get("mode", "?"), v.get("event", "?"), st.message
-                )
-            )
-    return out
 
 
 def fault_responses(

@@ -33,7 +33,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mm_control.analysis import DEG, AnalysisConfig, RunData, Signals, signals
+from mm_control.analysis.run_signals import AnalysisConfig, Signals, signals
+from mm_control.bags.run_data import DEG, RunData
 
 MAX_POINTS = 4000  # per line: min/max envelope beyond this
 COLORS = ("tab:blue", "tab:orange")

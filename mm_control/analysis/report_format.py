@@ -9,8 +9,8 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
-from mm_control.fault_report import format_fault_responses
-from mm_control.run_report import Report
+from mm_control.analysis.fault_report import format_fault_responses
+from mm_control.analysis.run_report import Report
 from mm_msgs_py import topics
 
 

@@ -1,7 +1,7 @@
 """The report on a run: what the report's chapter 5 reports (``analyze`` -> ``Report``,
 dataclasses; ``json.dumps(asdict(report))`` works).
 
-Metrics (definitions in ``mm_control.metrics``; angles reported in degrees, nut in mm):
+Metrics (definitions in ``mm_msgs_py.metrics``; angles reported in degrees, nut in mm):
 
 * per move (a plan with at least two knots, from its first to its last knot; cut short by the
   next plan): max and RMS of phi - phi_d, the error at its end, the max error while holding to
@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from mm_control import metrics
-from mm_control.fault_report import FaultResponse, SafetyRecord, fault_responses
-from mm_control.run_data import DEG, MOTORS, PayloadChange, RunData
-from mm_control.run_signals import AnalysisConfig, Signals, signals
+from mm_control.analysis.fault_report import FaultResponse, fault_responses
+from mm_control.analysis.run_signals import AnalysisConfig, Signals, signals
+from mm_control.bags.events import SafetyRecord
+from mm_control.bags.run_data import DEG, MOTORS, PayloadChange, RunData
+from mm_msgs_py import metrics
 
 
 @dataclass

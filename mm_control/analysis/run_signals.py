@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mm_control.run_data import PlanRecord, RunData, Series
-from mm_sim.params import PlantParams
+from mm_control.bags.run_data import PlanRecord, RunData, Series
+from mm_sim.model.params import PlantParams
 
 
 @dataclass(frozen=True)

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from mm_control.fault_report import fault_records, safety_records
-from mm_control.run_data import (
+from mm_control.bags.events import fault_records, safety_records
+from mm_control.bags.run_data import (
     BALANCING_STATE,
     FLOAT_TOPICS,
     TRACKING_STATE,

@@ -1,6 +1,6 @@
 """``mm_recorder``: records the graph's topics to a rosbag2 bag with MCAP storage.
 
-    python -m mm_msgs_py.recorder_node --ros-args -r __ns:=/joint4 -p output:=results/run1
+    python -m mm_control.bags.recorder_node --ros-args -r __ns:=/joint4 -p output:=results/run1
     mm_recorder --ros-args -p use_sim_time:=true -p topic_regex:='.*feedback|/clock'
 
 What is recorded. By default every topic of the graph (``mm_msgs_py.topics.TOPIC_TYPES``:
@@ -28,8 +28,8 @@ lockstep: the sample's sim time; the node's clock is set from the same ``/clock`
 Per topic, log times never decrease and messages keep their publication order.
 
 Chunks are written every ``chunk_period`` wall seconds (0.5) or ``chunk_bytes`` (256 KiB),
-whichever is first (see ``mm_msgs_py.recorder``): a ``kill -9`` loses at most ~0.5 s; repair
-with ``python -m mm_msgs_py.bag_repair BAG``. SIGINT/SIGTERM close the bag normally
+whichever is first (see ``mm_control.bags.writer``): a ``kill -9`` loses at most ~0.5 s; repair
+with ``python -m mm_control.bags.repair BAG``. SIGINT/SIGTERM close the bag normally
 (``destroy_node`` takes what is waiting, then closes it). ``received`` / ``written`` hold
 per-topic counts; they are logged at close.
 
@@ -58,16 +58,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mm_msgs_py import topics
-from mm_msgs_py.node_runtime import run_node
-from mm_msgs_py.qos import qos_for
-from mm_msgs_py.recorder import (
+from mm_control.bags.writer import (
     DEFAULT_CHUNK_BYTES,
     DEFAULT_CHUNK_PERIOD,
     BagWriter,
     kilted_typestore,
     qos_from_rclpy,
 )
+from mm_msgs_py import topics
+from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.qos import qos_for
 from mm_msgs_py.validation import ParameterError
 
 DEFAULT_QUEUE_DEPTH = 5000

@@ -1,13 +1,13 @@
 """Rebuild a rosbag2/MCAP bag whose writer died (``kill -9``, power loss): ROS-free.
 
-    python -m mm_msgs_py.bag_repair BAG [--no-backup] [--force]
+    python -m mm_control.bags.repair BAG [--no-backup] [--force]
 
 A killed ``mm_recorder`` leaves ``BAG/<name>.mcap`` without its summary (index, statistics,
 footer) and without ``metadata.yaml``; the chunk it was filling is lost, and the last chunk
 on disk may be cut short. ``repair_bag`` reads the file record by record (the ``mcap``
 library's record parsers; a chunk or record cut short ends the scan), keeps every complete
 chunk's schemas, channels (with their offered QoS profiles) and messages in file order, and
-writes a new bag of the same name through rosbags (``mm_msgs_py.recorder.BagWriter``): a valid
+writes a new bag of the same name through rosbags (``mm_control.bags.writer.BagWriter``): a valid
 indexed ``.mcap`` plus ``metadata.yaml``. The damaged file is kept as
 ``<name>.mcap.damaged`` (and a stale ``metadata.yaml`` as ``metadata.yaml.damaged``) unless
 ``keep_backup=False``. A bag that is already complete (footer, summary and a ``metadata.yaml``
@@ -207,7 +207,7 @@ def _offered_qos(channel: Any) -> list[Any]:
 def _rebuild(mcap_path: Path, out_dir: Path, report: RepairReport) -> None:
     from mcap.records import Channel, Message, Schema
 
-    from mm_msgs_py.recorder import BagWriter
+    from mm_control.bags.writer import BagWriter
 
     scan = _Scan()
     writer = BagWriter(out_dir)
@@ -252,7 +252,7 @@ def _rebuild(mcap_path: Path, out_dir: Path, report: RepairReport) -> None:
 
 
 def _add_channel(writer: Any, channel: Any, schemas: dict[int, Any], report: RepairReport) -> Any:
-    from mm_msgs_py.recorder import kilted_typestore
+    from mm_control.bags.writer import kilted_typestore
 
     schema = schemas.get(channel.schema_id)
     if schema is None:
@@ -325,7 +325,7 @@ def repair_bag(path: str | Path, *, keep_backup: bool = True, force: bool = Fals
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m mm_msgs_py.bag_repair", description=__doc__.splitlines()[0]
+        prog="python -m mm_control.bags.repair", description=__doc__.splitlines()[0]
     )
     ap.add_argument("bag", help="bag directory (or its .mcap file)")
     ap.add_argument("--no-backup", action="store_true", help="do not keep the damaged file")

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mm_control.fault_report import FaultRecord, SafetyRecord
-from mm_control.planner import CubicPlan
+from mm_control.bags.events import FaultRecord, SafetyRecord
+from mm_control.laws.planner import CubicPlan
 from mm_msgs_py import topics
 from mm_msgs_py.messages import GoalPoint, TrajectoryKnots
 

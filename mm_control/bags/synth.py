@@ -14,17 +14,14 @@ log times of the graph in lockstep (log time = sim time of the sample, as the re
 
 all under ``namespace`` except /clock. It exists so that bag analysis can be tested against the
 in-memory run it came from, and benchmarked on large bags, without starting ROS; the recorder
-(``mm_msgs_py.recorder``) is the real path. ``python -m mm_control.bag_synth`` writes one and
-times ``analysis.load_run`` + ``analyze`` on it.
+(``mm_control.bags.writer``) is the real path. ``bench/bench_analysis.py`` writes one and times
+the analysis on it.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import numbers
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -32,15 +29,15 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from mm_control.closed_loop import ClosedLoopResult, LoopStep
-from mm_control.controller_config import ControllerConfig, default_config
-from mm_control.planner import CubicPlan, ViaPoint
-from mm_control.scenarios import DEG, Scenario, balance_point, pick_and_place, run_scenario
+from mm_control.laws.controller_config import ControllerConfig, default_config
+from mm_control.laws.planner import CubicPlan, ViaPoint
+from mm_control.runs.closed_loop import ClosedLoopResult, LoopStep
+from mm_control.runs.scenarios import DEG, Scenario, balance_point, pick_and_place, run_scenario
 from mm_msgs_py import topics
 from mm_msgs_py.messages import FEEDBACK_NAMES, GROUND_TRUTH_NAMES
-from mm_sim.diagnostics import plant_statuses
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
+from mm_sim.node.diagnostics import plant_statuses
 
 TRACKING_STATE = "mm_tracking_controller/state"
 BALANCING_STATE = "mm_balancing_controller/state"
@@ -294,39 +291,3 @@ def repeated_pick_and_place(cycles: int) -> Scenario:
         payload_changes=tuple(changes),
         phases=base.phases if cycles == 1 else (),
     )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Write a synthetic bag and time its analysis (analysis time per million messages)."""
-    from mm_control import analysis
-
-    ap = argparse.ArgumentParser(prog="python -m mm_control.bag_synth", description=main.__doc__)
-    ap.add_argument("bag", help="bag directory to write (must not exist)")
-    ap.add_argument("--cycles", type=int, default=1, help="pick-and-place cycles (11 s each)")
-    ap.add_argument("--plots", metavar="DIR", help="also time make_plots into DIR")
-    args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    write_run_bag(args.bag, repeated_pick_and_place(args.cycles))
-    t1 = time.perf_counter()
-    run = analysis.load_run(args.bag)
-    t2 = time.perf_counter()
-    analysis.analyze(run)
-    t3 = time.perf_counter()
-    n = sum(run.message_counts.values())
-    per_m = 1e6 / n
-    print(
-        f"wrote {n} messages ({len(run.truth)} samples) in {t1 - t0:.2f} s; load_run "
-        f"{t2 - t1:.2f} s, analyze {t3 - t2:.2f} s: {(t3 - t1) * per_m:.2f} s per million "
-        f"messages (load {(t2 - t1) * per_m:.2f} s, analyze {(t3 - t2) * per_m:.2f} s)"
-    )
-    if args.plots:
-        from mm_control.plots import make_plots
-
-        t4 = time.perf_counter()
-        paths = make_plots(run, args.plots)
-        print(f"make_plots: {len(paths)} figures in {time.perf_counter() - t4:.2f} s")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

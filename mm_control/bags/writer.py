@@ -14,7 +14,7 @@ for a slow topic. ``BagWriter`` closes the chunk, writes it and flushes the file
   (``maybe_flush`` is called on every write and from the node's wall-clock timer),
 
 so after a ``kill -9`` everything up to at most ~0.5 s wall before the kill is on disk, in
-complete chunks that ``mm_msgs_py.bag_repair.repair_bag`` turns back into a valid bag. The file
+complete chunks that ``mm_control.bags.repair.repair_bag`` turns back into a valid bag. The file
 is not fsync'ed per chunk (a killed process loses nothing the kernel already has).
 
 The normal end is ``close()`` (writes the last chunk, the MCAP summary and ``metadata.yaml``);

@@ -22,9 +22,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from mm_control.feedback_linearization import AxisGains, AxisReference, FeedbackLinearization
-from mm_control.measurement import Measurement
-from mm_control.model import VoltageModel
+from mm_control.laws.feedback_linearization import AxisGains, AxisReference, FeedbackLinearization
+from mm_control.laws.measurement import Measurement
+from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import Validated, quantity
 
 

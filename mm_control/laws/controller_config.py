@@ -29,22 +29,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mm_control.balancing import BalanceReferenceConfig, BalancingConfig, BalancingController
-from mm_control.estimators import EstimatorConfig, make_estimator
-from mm_control.feedback_linearization import AxisGains
-from mm_control.linear_schemes import (
+from mm_control.laws.balancing import BalanceReferenceConfig, BalancingConfig, BalancingController
+from mm_control.laws.estimators import EstimatorConfig, make_estimator
+from mm_control.laws.feedback_linearization import AxisGains
+from mm_control.laws.linear_schemes import (
     SCHEMES,
     LinearMacroController,
     LinearMicroController,
     LinearSchemeGains,
     table_3_4_gains,
 )
-from mm_control.measurement import MeasurementConfig
-from mm_control.model import VoltageModel
-from mm_control.supervisor import SupervisorConfig
-from mm_control.tracking import TrackingConfig, TrackingController
+from mm_control.laws.measurement import MeasurementConfig
+from mm_control.laws.model import VoltageModel
+from mm_control.laws.supervisor import SupervisorConfig
+from mm_control.laws.tracking import TrackingConfig, TrackingController
 from mm_msgs_py.validation import ParameterError, Validated, quantity
-from mm_sim.params import PlantParams
+from mm_sim.model.params import PlantParams
 
 LAWS = ("feedback_linearization", "linear")
 

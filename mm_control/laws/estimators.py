@@ -53,8 +53,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mm_control.measurement import Measurement
-from mm_control.model import VoltageModel
+from mm_control.laws.measurement import Measurement
+from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 
 ESTIMATOR_KINDS = ("sliding_mode", "least_squares", "none")

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mm_control.model import VoltageModel
+from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import Validated, quantity
 
 

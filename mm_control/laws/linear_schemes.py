@@ -38,11 +38,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from mm_control.estimators import EstimatorInput, PayloadEstimator
-from mm_control.feedback_linearization import AxisGains, AxisReference, FeedbackLinearization
-from mm_control.measurement import Measurement
-from mm_control.model import VoltageModel
-from mm_control.planner import CubicPlan
+from mm_control.laws.estimators import EstimatorInput, PayloadEstimator
+from mm_control.laws.feedback_linearization import AxisGains, AxisReference, FeedbackLinearization
+from mm_control.laws.measurement import Measurement
+from mm_control.laws.model import VoltageModel
+from mm_control.laws.planner import CubicPlan
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 
 SCHEMES = ("tracking_compensating", "tracking_tracking", "balancing_tracking")

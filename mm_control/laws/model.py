@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from mm_sim.params import PlantParams
+from mm_sim.model.params import PlantParams
 
 
 class VoltageModel:

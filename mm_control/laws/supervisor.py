@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mm_control.measurement import Measurement
+from mm_control.laws.measurement import Measurement
 from mm_msgs_py.messages import MotorFeedback
 from mm_msgs_py.units import TWO_PI, Transmission
 from mm_msgs_py.validation import Validated, quantity

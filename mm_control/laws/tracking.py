@@ -16,16 +16,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mm_control.estimators import EstimatorInput, PayloadEstimator
-from mm_control.feedback_linearization import (
+from mm_control.laws.estimators import EstimatorInput, PayloadEstimator
+from mm_control.laws.feedback_linearization import (
     AxisGains,
     AxisReference,
     FeedbackLinearization,
     outer_loop,
 )
-from mm_control.measurement import Measurement
-from mm_control.model import VoltageModel
-from mm_control.planner import CubicPlan, Reference
+from mm_control.laws.measurement import Measurement
+from mm_control.laws.model import VoltageModel
+from mm_control.laws.planner import CubicPlan, Reference
 from mm_msgs_py.validation import Validated
 
 

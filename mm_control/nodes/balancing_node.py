@@ -14,8 +14,8 @@ from typing import Any
 
 from std_msgs.msg import Float64
 
-from mm_control.controller_node import ControllerNode
-from mm_control.measurement import Measurement
+from mm_control.laws.measurement import Measurement
+from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.qos import qos_for

@@ -41,16 +41,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.controller_config import ControllerPair, build_controllers, default_config
-from mm_control.measurement import (
+from mm_control.laws.controller_config import ControllerPair, build_controllers, default_config
+from mm_control.laws.measurement import (
     Measurement,
     MeasurementProcessor,
     encoder_jump,
     non_finite,
 )
-from mm_control.planner import CubicPlan, PlanningError
-from mm_control.planner_node import knots_to_plan
-from mm_control.supervisor import OK, ZEROED, SafetySupervisor, Verdict
+from mm_control.laws.planner import CubicPlan, PlanningError
+from mm_control.laws.supervisor import OK, ZEROED, SafetySupervisor, Verdict
+from mm_control.nodes.planner_node import knots_to_plan
 from mm_msgs_py import topics
 from mm_msgs_py.messages import (
     MessageFormatError,

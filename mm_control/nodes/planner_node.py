@@ -29,7 +29,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.planner import (
+from mm_control.laws.planner import (
     CubicPlan,
     PlannerLimits,
     PlanningError,

@@ -11,7 +11,7 @@ Per control period k, at t_k = k T (what the lockstep ROS graph does, without th
 
 Ground truth is read for the record only, never passed to a controller. ``ClosedLoopResult``
 holds the arrays (one row per sample), the plans in force, and the limit checks the scenarios
-assert; its metric helpers are those of ``mm_control.metrics`` (shared with bag analysis:
+assert; its metric helpers are those of ``mm_msgs_py.metrics`` (shared with bag analysis:
 ``mm_control.analysis.run_from_result`` turns a result into the ``RunData`` a bag gives). An
 ``observer`` sees every period's messages (``LoopStep``), e.g. to write them to a bag.
 """
@@ -26,11 +26,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from mm_control import metrics
-from mm_control.measurement import Measurement, MeasurementConfig, MeasurementProcessor
-from mm_control.planner import CubicPlan, PlannerLimits, ViaPoint, replan
+from mm_control.laws.measurement import Measurement, MeasurementConfig, MeasurementProcessor
+from mm_control.laws.planner import CubicPlan, PlannerLimits, ViaPoint, replan
+from mm_msgs_py import metrics
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
-from mm_sim.plant import JointPlant
+from mm_sim.model.plant import JointPlant
 
 
 class MicroLaw(Protocol):

@@ -25,16 +25,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.balancing_node import BalancingNode
-from mm_control.closed_loop import ClosedLoopResult, hardware_limits
-from mm_control.planner_node import PlannerNode
-from mm_control.scenarios import Scenario
-from mm_control.tracking_node import TrackingNode
+from mm_control.nodes.balancing_node import BalancingNode
+from mm_control.nodes.planner_node import PlannerNode
+from mm_control.nodes.tracking_node import TrackingNode
+from mm_control.runs.closed_loop import ClosedLoopResult, hardware_limits
+from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
 from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp, stamp_to_ns
 from mm_msgs_py.qos import qos_for
-from mm_sim.plant import JointPlant
-from mm_sim.plant_node import PlantNode
+from mm_sim.model.plant import JointPlant
+from mm_sim.node.plant_node import PlantNode
 
 GOAL_LEAD = 0.05  # s of plant time between sending a goal and its start
 PUMP_PERIOD = 0.02  # s wall between reads of a pumped node (the recorder's queues hold 1 s)

@@ -22,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from mm_control.scenario_file import ScenarioSpec
+from mm_control.runs.scenario_file import ScenarioSpec
 
 STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
 REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
@@ -84,7 +84,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
-    from mm_control.graph import ScenarioDriver
+    from mm_control.runs.graph import ScenarioDriver
     from mm_msgs_py import topics
     from mm_msgs_py.messages import GoalPoint, feedback_stamp_from_cdr
     from mm_msgs_py.qos import qos_for
@@ -108,9 +108,11 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     bag = out_dir / "bag" if record else None
     procs: list[subprocess.Popen] = []
     if bag is not None:
-        procs.append(_spawn("mm_msgs_py.recorder_node", _ros_args({"output": str(bag)}), out_dir))
-    procs.append(_spawn("mm_control.planner_node", _ros_args({}), out_dir))
-    for module in ("mm_control.tracking_node", "mm_control.balancing_node"):
+        procs.append(
+            _spawn("mm_control.bags.recorder_node", _ros_args({"output": str(bag)}), out_dir)
+        )
+    procs.append(_spawn("mm_control.nodes.planner_node", _ros_args({}), out_dir))
+    for module in ("mm_control.nodes.tracking_node", "mm_control.nodes.balancing_node"):
         # (a backlog after a stall is not answered: see ControllerNode._stale)
         args = _ros_args({"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE}, spec.controller_config)
         procs.append(_spawn(module, args, out_dir))
@@ -167,7 +169,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             },
             check_startup,
         )
-        plant = _spawn("mm_sim.plant_node", _ros_args({}, plant_file), out_dir)
+        plant = _spawn("mm_sim.node.plant_node", _ros_args({}, plant_file), out_dir)
         what = "mm_plant"
         # (before sample 0 the reset is a no-op: "no amplifier was tripped")
         amplifier = clients[topics.RESET_AMPLIFIER]

@@ -12,7 +12,7 @@
       - {t: 1.0, payload: 2.0}                      # pick / place [kg]
       - {t: 3.0, goal_deg: 40, duration: 1.5}      # cubic move, at rest at the end
       - {t: 8.5, points: [{deg: 100, t: 1.0}, {deg: 140, t: 2.0}]}   # via points
-      - {t: 9.0, fault: encoder_glitch, motor: micro, counts: 400}  # see mm_sim.faults
+      - {t: 9.0, fault: encoder_glitch, motor: micro, counts: 400}  # see mm_sim.model.faults
       - {t: 9.5, reset: supervisor}               # amplifier | supervisor | all
     record:
       enabled: true
@@ -38,18 +38,18 @@ from typing import Any
 
 import yaml
 
-from mm_control.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
-from mm_control.scenarios import Scenario
+from mm_control.laws.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
+from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
 from mm_msgs_py.validation import ParameterError
-from mm_sim.faults import Fault, fault_from_mapping
-from mm_sim.params import InitialConditions, LinkParams
-from mm_sim.plant_parameters import PARAMETERS as PLANT_PARAMETERS
+from mm_sim.model.faults import Fault, fault_from_mapping
+from mm_sim.model.params import InitialConditions, LinkParams
+from mm_sim.model.plant_parameters import PARAMETERS as PLANT_PARAMETERS
 
 
 def config_dir() -> Path:
     """The package's config/ folder: the source tree's, else the installed share/mm_arm."""
-    source = Path(__file__).resolve().parents[1] / "config"
+    source = Path(__file__).resolve().parents[2] / "config"
     if source.is_dir():
         return source
     installed = Path(sys.prefix) / "share" / "mm_arm" / "config"
@@ -296,7 +296,7 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
 
 def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
     """Controller parameters (dotted names, as in config/controllers.yaml), checked by name."""
-    from mm_control.controller_config import default_config
+    from mm_control.laws.controller_config import default_config
     from mm_msgs_py.parameters import flatten
 
     known = set(flatten(default_config())) | {
@@ -314,7 +314,7 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
 def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) -> None:
     """Build the controller configuration the nodes will read (the file's parameters, then
     the overrides), so a bad value is an error now, not a node that fails to start."""
-    from mm_control.controller_config import default_config
+    from mm_control.laws.controller_config import default_config
     from mm_msgs_py.parameters import config_from_values
     from mm_msgs_py.validation import ParameterError
 

@@ -18,11 +18,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from mm_control.closed_loop import ClosedLoopResult, run_closed_loop
-from mm_control.controller_config import ControllerConfig, build_controllers
-from mm_control.planner import CubicPlan, ViaPoint, plan_cubic
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.plant import JointPlant
+from mm_control.laws.controller_config import ControllerConfig, build_controllers
+from mm_control.laws.planner import CubicPlan, ViaPoint, plan_cubic
+from mm_control.runs.closed_loop import ClosedLoopResult, run_closed_loop
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.plant import JointPlant
 
 DEG = math.pi / 180.0
 
@@ -50,7 +50,7 @@ class Scenario:
     duration: float
     goals: tuple[tuple[float, tuple[ViaPoint, ...]], ...] = ()  # later goals (t, points)
     payload_changes: tuple[tuple[float, float], ...] = ()  # (t, kg)
-    faults: tuple[Any, ...] = ()  # mm_sim.faults.Fault, injected by the plant
+    faults: tuple[Any, ...] = ()  # mm_sim.model.faults.Fault, injected by the plant
     resets: tuple[tuple[float, str], ...] = ()  # (t, "amplifier" | "supervisor" | "all")
     phases: tuple[Phase, ...] = field(default_factory=tuple)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mm_sim.params import AmplifierParams
+from mm_sim.model.params import AmplifierParams
 
 # A current this close to the continuous limit counts as at it (not above): the plant's
 # limiter ends a limited period at the limit only to this slack (plant.LIMIT_RTOL).

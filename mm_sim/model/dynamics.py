@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mm_sim.params import PlantParams
+from mm_sim.model.params import PlantParams
 
 BETA, BETA_RATE, THETA, THETA_RATE, MICRO_CURRENT, MACRO_CURRENT = range(6)
 

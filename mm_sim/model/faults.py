@@ -39,7 +39,7 @@ from mm_msgs_py.messages import MotorFeedback
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 
 if TYPE_CHECKING:
-    from mm_sim.plant import JointPlant
+    from mm_sim.model.plant import JointPlant
 
 SENSOR_KINDS = ("encoder_dropout", "encoder_glitch", "back_emf_noise")
 TRANSPORT_KINDS = ("feedback_loss", "feedback_latency")

@@ -34,7 +34,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from mm_sim.dynamics import (
+from mm_sim.model.dynamics import (
     BETA,
     BETA_RATE,
     MACRO_CURRENT,
@@ -44,7 +44,7 @@ from mm_sim.dynamics import (
     JointModel,
     state_size,
 )
-from mm_sim.params import PlantParams
+from mm_sim.model.params import PlantParams
 
 SUBSTEPS = 16
 N_INPUTS = 4  # V_m, V_M, c_W (micro acceleration), c_O (macro acceleration)

@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
-from mm_sim.amplifier import HBridge
-from mm_sim.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
-from mm_sim.integrator import ExponentialIntegrator
-from mm_sim.params import InitialConditions, PlantParams
-from mm_sim.sensors import GaussianStream, MotorSensors
+from mm_sim.model.amplifier import HBridge
+from mm_sim.model.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
+from mm_sim.model.integrator import ExponentialIntegrator
+from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.sensors import GaussianStream, MotorSensors
 
 LIMIT_ITERATIONS = 4
 LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit

@@ -1,7 +1,8 @@
 """The plant node's parameters: names, defaults and meanings (``PARAMETERS``), their types
 (``typed_value``: a whole number for a float parameter is fine, another type is an error that
 names the parameter) and the model they build (``plant_config``: ranges from the dataclass
-declarations of ``mm_sim.params``). ROS-free, so a scenario file can be checked without rclpy.
+declarations of ``mm_sim.model.params``). ROS-free, so a scenario file can be checked without
+rclpy.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any
 
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError
-from mm_sim.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
+from mm_sim.model.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
 
 MODES = ("lockstep", "realtime")
 
@@ -37,7 +38,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "resend_period": (0.2, "lockstep: re-send an unanswered sample after this [s wall]"),
     "watchdog_timeout": (0.05, "realtime: zero the amplifiers after this without commands [s]"),
     "overcurrent_trip_current": (0.0, "trip an amplifier above this current [A]; 0 = never"),
-    "faults": ("", "scheduled faults: a YAML list of fault mappings (see mm_sim.faults)"),
+    "faults": ("", "scheduled faults: a YAML list of fault mappings (see mm_sim.model.faults)"),
     "inject_fault": ("", "run time: one YAML fault mapping, injected now (or at its start)"),
 }
 RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from mm_msgs_py.units import TWO_PI
-from mm_sim.params import MotorParams, SensorParams
+from mm_sim.model.params import MotorParams, SensorParams
 
 NOISE_BLOCK = 4096
 

@@ -3,8 +3,8 @@
 ``plant_statuses(plant)`` gives one ``StatusReport`` per concern: each amplifier (trip, current
 limit in force, surge budget, limited periods, clamped and invalid commands, longest run above the
 continuous current), each motor's ratings (peak / RMS torque, time over the rated speed and
-continuous torque) and the hard stops. The node adds its timing status and turns them into
-diagnostic_msgs; the synthetic bag writer uses the same reports.
+continuous torque) and the hard stops; ``timing_status`` and ``faults_status`` what the node
+adds. The node turns them into diagnostic_msgs; the synthetic bag writer uses the same reports.
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from mm_sim.plant import JointPlant
+from mm_msgs_py import topics
+from mm_sim.model.faults import FaultInjector
+from mm_sim.model.plant import JointPlant
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
@@ -92,3 +94,44 @@ def plant_statuses(plant: JointPlant) -> list[StatusReport]:
         )
     )
     return out
+
+
+def timing_status(
+    mode: str, stepping: Any, samples_published: int, feedback_published: int
+) -> StatusReport:
+    """How the node keeps time: re-sends (lockstep), overruns, late commands and the watchdog
+    (real time), what it published, and where plant t = 0 is on the node clock."""
+    return StatusReport(
+        topics.TIMING_STATUS,
+        OK,
+        mode,
+        {
+            "resends": stepping.resends,
+            "overruns": stepping.overruns,
+            "late_micro_commands": stepping.late_commands[0],
+            "late_macro_commands": stepping.late_commands[1],
+            "watchdog_trips": stepping.watchdog_trips,
+            "watchdog_active": stepping.watchdog_active,
+            "samples_published": samples_published,
+            "feedback_published": feedback_published,
+            topics.TIME_ORIGIN_KEY: stepping.time_origin_ns,
+        },
+    )
+
+
+def faults_status(injector: FaultInjector, plant: JointPlant) -> StatusReport:
+    """The injected faults: how many are scheduled and active, what they did so far."""
+    active = injector.active
+    return StatusReport(
+        "mm_plant: faults",
+        WARN if active else OK,
+        ", ".join(f.kind for f in active) if active else "none active",
+        {
+            "scheduled": len(injector.faults),
+            "active": len(active),
+            "lost_feedback_samples": injector.lost_samples,
+            "delayed_feedback_samples": injector.delayed_samples,
+            "micro_motor_stuck": plant.locked_motors[0],
+            "macro_motor_stuck": plant.locked_motors[1],
+        },
+    )

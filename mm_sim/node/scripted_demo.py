@@ -1,6 +1,6 @@
 """The plant alone in lockstep against a scripted voltage profile (the README's first demo).
 
-    python -m mm_sim.scripted_demo [--duration 2.0] [--payload 2.0] [--model inductive]
+    python -m mm_sim.node.scripted_demo [--duration 2.0] [--payload 2.0] [--model inductive]
 
 Runs ``PlantNode`` and a ``ScriptedCommander`` (answers every feedback sample with the
 profile's voltages) on one executor and prints the link angle and nut position over time.
@@ -22,7 +22,7 @@ from std_msgs.msg import Float64
 from mm_msgs_py import topics
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_msgs_py.qos import qos_for
-from mm_sim.plant_node import PlantNode
+from mm_sim.node.plant_node import PlantNode
 
 VoltageProfile = Callable[[float], tuple[float, float]]
 

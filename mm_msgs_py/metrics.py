@@ -1,4 +1,5 @@
-"""Time-series metrics shared by the in-memory run (``closed_loop``) and bag ``analysis``.
+"""Time-series measures shared by the in-memory run (``closed_loop``) and the bag analysis:
+one convention, like the units, for every package that reports on a run.
 
 Pure numpy, no ROS. Every function takes the sample times ``t`` [s] (increasing, normally one
 control period apart) and arrays with one row per sample.

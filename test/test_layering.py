@@ -1,0 +1,141 @@
+"""The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- bags <-
+analysis <- cli, and the ROS-free rooms never import ROS.
+
+Every import statement of every module counts, also those inside functions (a lazy import is
+still a dependency). A second check imports each ROS-free module in a fresh interpreter and
+looks for rclpy in ``sys.modules`` (an import through another module counts too).
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("mm_msgs_py", "mm_sim", "mm_control")
+
+# room (a module-name prefix) -> rank; a module may import only from rooms of lower or equal
+# rank (equal: another room of the same layer, e.g. the plant node and the controller nodes).
+ROOMS: dict[str, int] = {
+    "mm_msgs_py": 0,  # contract
+    "mm_sim.model": 1,  # model
+    "mm_control.laws": 2,  # laws
+    "mm_sim.node": 3,  # nodes
+    "mm_control.nodes": 3,
+    "mm_control.runs": 4,  # runs
+    "mm_control.bags": 5,  # bags
+    "mm_control.analysis": 6,  # analysis
+    "mm_control.cli": 7,  # cli
+    # the package roots only hold a docstring: they are below everything
+    "mm_sim": -1,
+    "mm_control": -1,
+}
+ROS_FREE = ("mm_sim.model", "mm_control.laws", "mm_control.analysis")
+ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajectory_msgs")
+# ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
+ROS_FREE_MODULES = (
+    "mm_msgs_py.topics",
+    "mm_msgs_py.units",
+    "mm_msgs_py.validation",
+    "mm_msgs_py.metrics",
+    "mm_control.runs.closed_loop",
+    "mm_control.runs.scenarios",
+    "mm_control.runs.scenario_file",
+    "mm_control.bags.reader",
+)
+
+
+def room_of(module: str) -> str | None:
+    """The longest room prefix of a module name (None: not one of the project's)."""
+    matches = [r for r in ROOMS if module == r or module.startswith(r + ".")]
+    return max(matches, key=len) if matches else None
+
+
+def modules() -> dict[str, Path]:
+    found = {}
+    for package in PACKAGES:
+        for path in (ROOT / package).rglob("*.py"):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            found[".".join(parts)] = path
+    return found
+
+
+def imports_of(module: str, path: Path) -> list[tuple[int, str]]:
+    """(line, imported module) of every import in the file, relative ones resolved."""
+    tree = ast.parse(path.read_text(), str(path))
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            # "from pkg import sub" imports the submodule when there is one
+            out += [(node.lineno, f"{base}.{alias.name}") for alias in node.names]
+            out.append((node.lineno, base))
+    return out
+
+
+ALL = modules()
+
+
+def test_every_module_of_the_project_sits_in_a_room():
+    assert len(ALL) > 60  # (the walk found the project)
+    homeless = [m for m in ALL if room_of(m) is None]
+    assert homeless == []
+
+
+@pytest.mark.parametrize("module", sorted(ALL))
+def test_a_module_imports_only_from_its_own_layer_or_below(module: str):
+    own = ROOMS[room_of(module)]
+    upward = []
+    for line, name in imports_of(module, ALL[module]):
+        room = room_of(name)
+        if room is not None and ROOMS[room] > own and not name.startswith(module + "."):
+            upward.append(f"{ALL[module].relative_to(ROOT)}:{line} imports {name} ({room})")
+    assert upward == []
+
+
+@pytest.mark.parametrize("module", sorted(m for m in ALL if room_of(m) in ROS_FREE))
+def test_a_ros_free_room_has_no_ros_import_anywhere(module: str):
+    ros = [
+        f"{ALL[module].relative_to(ROOT)}:{line} imports {name}"
+        for line, name in imports_of(module, ALL[module])
+        if name.split(".")[0] in ROS_PACKAGES
+    ]
+    assert ros == []
+
+
+def test_importing_the_ros_free_modules_loads_no_rclpy():
+    names = sorted(m for m in ALL if room_of(m) in ROS_FREE) + list(ROS_FREE_MODULES)
+    code = (
+        "import importlib, sys\n"
+        f"for name in {names!r}:\n"
+        "    importlib.import_module(name)\n"
+        f"print(sorted(m for m in sys.modules if m.split('.')[0] in {ROS_PACKAGES!r}))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_the_checker_sees_an_upward_import_and_a_lazy_ros_import(tmp_path: Path):
+    # (the checks above must be able to fail: a law that imports a node, lazily, and rclpy)
+    source = tmp_path / "bad_law.py"
+    source.write_text(
+        "def f():\n    from mm_control.nodes import tracking_node\n    import rclpy.node\n"
+    )
+    found = imports_of("mm_control.laws.bad_law", source)
+    assert (2, "mm_control.nodes.tracking_node") in found and (3, "rclpy.node") in found
+    assert ROOMS[room_of("mm_control.nodes.tracking_node")] > ROOMS["mm_control.laws"]
