@@ -396,6 +396,7 @@ def main() -> int:
         "balancing": {"control_period": args.period, "max_feedback_age": 0.02},
         "plant": {
             "mode": "realtime",
+            "wait_for_peers": True,
             "control_period": args.period,
             "duration": 0.0,
             "seed": args.seed,

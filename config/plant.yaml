@@ -14,6 +14,7 @@
     back_emf_noise_std: 0.02     # V on the back-EMF measurement; 0 = off
     velocity_filter_time_constant: 0.002   # s; 0 = off
     current_noise_std: 0.005     # A; 0 = off
+    # wait_for_peers: default true in lockstep, false in realtime (publish from the start)
     startup_timeout: 0.0         # s; 0 = wait for peers forever
     min_feedback_subscribers: 1  # wait for this many feedback subscribers before sample 0
     start_delay: 0.25            # s wall: let discovery settle after the peers are found

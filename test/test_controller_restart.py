@@ -185,6 +185,7 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
             ns,
             logs["plant"],
             "mode:=realtime",
+            "wait_for_peers:=true",
             period,
             "watchdog_timeout:=0.1",
             f"payload_mass:={PAYLOAD}",

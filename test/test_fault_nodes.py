@@ -352,6 +352,7 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
         namespace=namespace,
         parameter_overrides=[
             Parameter("mode", value="realtime"),
+            Parameter("wait_for_peers", value=True),
             Parameter("control_period", value=period_ns * 1e-9),
             Parameter("start_delay", value=0.1),
         ],

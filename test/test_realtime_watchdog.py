@@ -5,6 +5,7 @@ command of its own wall time."""
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
@@ -72,6 +73,8 @@ def test_a_stopped_controller_trips_the_watchdog_and_its_return_clears_it(namesp
                 "-p",
                 "mode:=realtime",
                 "-p",
+                "wait_for_peers:=true",
+                "-p",
                 "control_period:=0.002",
                 "-p",
                 "watchdog_timeout:=0.1",
@@ -123,6 +126,7 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
         namespace=namespace,
         parameter_overrides=[
             Parameter("mode", value="realtime"),
+            Parameter("wait_for_peers", value=True),
             Parameter("control_period", value=period),
             Parameter("watchdog_timeout", value=timeout),
         ],
@@ -184,3 +188,45 @@ def test_a_stall_of_the_plant_process_is_caught_up_with_the_watchdog_of_each_per
     assert not powered, f"{len(powered)} periods of the stall powered [ms, V, V]: {powered[:5]}"
     assert all(driven(g) for g in after), "after the stall the commands were applied again"
     assert plant.stepping.watchdog_trips == trips_before + 1, "the stall was one watchdog trip"
+
+
+def test_a_realtime_plant_alone_publishes_from_the_start_with_the_amplifiers_at_zero(namespace):
+    """As the arm's driver: no controller anywhere, yet feedback and ground truth come at the
+    plant's rate (wait_for_peers is false in real time), and the watchdog holds 0 V."""
+    period = 0.002
+    plant = PlantNode(
+        namespace=namespace,
+        parameter_overrides=[
+            Parameter("mode", value="realtime"),
+            Parameter("control_period", value=period),
+            Parameter("initial_link_angle", value=1.5707963),
+            Parameter("payload_mass", value=0.35),
+            Parameter("initial_nut_position", value=0.0322066),
+        ],
+    )
+    watcher = Watcher(namespace)
+    stamps: list[int] = []
+    watcher.create_subscription(
+        JointState,
+        topics.MOTOR_FEEDBACK,
+        lambda msg: stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec),
+        qos_for(topics.MOTOR_FEEDBACK),
+    )
+    ex = SingleThreadedExecutor()
+    for node in (plant, watcher):
+        ex.add_node(node)
+    try:
+        assert spin_until(ex, lambda: plant.started, 5.0), "started without any peer"
+        assert spin_until(ex, lambda: len(stamps) > 200, 30.0), "feedback flows to a listener"
+        truth = watcher.truth
+        assert truth is not None
+        assert truth.micro_voltage_applied == 0.0 and truth.macro_voltage_applied == 0.0
+        assert plant.stepping.watchdog_active and plant.stepping.watchdog_trips == 1
+        # consecutive samples one period apart in plant time (stamps are the node clock)
+        steps = {round((b - a) * 1e-9 / period) for a, b in itertools.pairwise(stamps)}
+        assert 1 in steps and min(steps) >= 1
+    finally:
+        for node in (plant, watcher):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()

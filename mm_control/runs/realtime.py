@@ -95,6 +95,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     init = scenario.initial
     plant_params = {
         "mode": "realtime",
+        "wait_for_peers": True,
         "payload_mass": init.payload_mass,
         "initial_link_angle": init.link_angle,
         "initial_nut_position": init.nut_position,

@@ -31,6 +31,12 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "back_emf_noise_std": (0.02, "noise on the back-EMF voltage [V]; 0 = off"),
     "velocity_filter_time_constant": (0.002, "back-EMF velocity filter [s]; 0 = off"),
     "current_noise_std": (0.005, "noise on the measured current [A]; 0 = off"),
+    "wait_for_peers": (
+        True,
+        "hold sample 0 until the peers are there (default true in lockstep; false in realtime:"
+        " a real-time plant publishes from the start, its watchdog holding 0 V until commands"
+        " come, as the arm's driver does)",
+    ),
     "startup_timeout": (0.0, "lockstep: fail if peers are missing this long [s]; 0 = wait"),
     "min_feedback_subscribers": (1, "wait for this many feedback subscribers before sample 0"),
     "start_delay": (0.25, "wait this long [s wall] after the peers are found, before sample 0"),
@@ -41,7 +47,16 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "faults": ("", "scheduled faults: a YAML list of fault mappings (see mm_sim.model.faults)"),
     "inject_fault": ("", "run time: one YAML fault mapping, injected now (or at its start)"),
 }
+# defaults that depend on the mode: {name: {mode: default}} (others: PARAMETERS)
+MODE_DEFAULTS: dict[str, dict[str, Any]] = {"wait_for_peers": {"realtime": False}}
 RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}
+
+
+def default_for(name: str, mode: str) -> Any:
+    """The default of parameter ``name`` for a plant in ``mode``."""
+    return MODE_DEFAULTS.get(name, {}).get(mode, PARAMETERS[name][0])
+
+
 POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
 
 
@@ -49,6 +64,12 @@ def typed_value(name: str, value: Any) -> Any:
     """A parameter value in its declared type (an int for a float parameter is converted), or
     a ParameterError naming the parameter, the value and what it should be."""
     default, doc = PARAMETERS[name]
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(
+                f"{name} must be true or false ({doc}), got {type(value).__name__} {value!r}"
+            )
+        return value
     if isinstance(default, str):
         if not isinstance(value, str):
             raise ParameterError(

@@ -10,8 +10,10 @@ lockstep  The plant owns time (from 0): sample k goes out, and the plant integra
 realtime  A wall-clock timer steps the plant and holds the last commands; a watchdog zeroes
           the amplifiers when they stop (``RealtimeStepping``: catch-up, late commands).
 
-Before sample 0, in both modes, the node waits for its peers (``min_feedback_subscribers``
-on the feedback, a publisher on each command topic) and ``start_delay`` more.
+Before sample 0 the node waits for its peers (``min_feedback_subscribers`` on the feedback, a
+publisher on each command topic) and ``start_delay`` more, if ``wait_for_peers`` (default: in
+lockstep; a real-time plant publishes from the start, as the arm's driver does, its watchdog
+holding both amplifiers at 0 V until commands come).
 
 Faults (``mm_sim.model.faults``) come from the ``faults`` parameter (scheduled, YAML list) or, at
 run time, from setting ``inject_fault`` (one YAML mapping; it starts now unless it says later).
@@ -47,6 +49,7 @@ from mm_sim.model.plant import JointPlant
 from mm_sim.model.plant_parameters import (
     PARAMETERS,
     RUNTIME_SETTABLE,
+    default_for,
     plant_config,
     typed_value,
 )
@@ -63,10 +66,12 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_plant", **kwargs)
-        for name, (default, doc) in PARAMETERS.items():  # (types are checked here, not by
-            # rclpy: a whole number for a float is fine, a wrong type is named with its range)
-            descriptor = ParameterDescriptor(description=doc, dynamic_typing=True)
-            self.declare_parameter(name, default, descriptor)
+        # (types are checked here, not by rclpy: a whole number for a float is fine, a wrong
+        # type is named with its range); "mode" first: some defaults depend on it
+        for name in ["mode", *(n for n in PARAMETERS if n != "mode")]:
+            descriptor = ParameterDescriptor(description=PARAMETERS[name][1], dynamic_typing=True)
+            mode = self.get_parameter("mode").value if name != "mode" else "lockstep"
+            self.declare_parameter(name, default_for(name, str(mode)), descriptor)
         values = {name: typed_value(name, self.get_parameter(name).value) for name in PARAMETERS}
         self.params, initial = plant_config(values)
         self.mode: str = values["mode"]
@@ -74,6 +79,7 @@ class PlantNode(Node):
         self._startup_timeout = float(values["startup_timeout"])
         self._min_subscribers = int(values["min_feedback_subscribers"])
         self._start_delay = float(values["start_delay"])
+        self._wait_for_peers = bool(values["wait_for_peers"])
         self._peers_found_at: float | None = None
         self.plant = JointPlant(self.params, initial, seed=values["seed"])
         self.faults = FaultInjector(
@@ -279,6 +285,11 @@ class PlantNode(Node):
                 missing.append(f"a publisher on {self.resolve_topic_name(topic)}")
         return missing
 
+    def _start(self, why: str) -> None:
+        self.started = True
+        self.get_logger().info(f"{why} {self.mode} at t=0")
+        self.stepping.start()
+
     def _supervise(self) -> None:
         now = time.monotonic()
         if self.finished:
@@ -286,15 +297,16 @@ class PlantNode(Node):
         if self.started:
             self.stepping.supervise(now)
             return
+        if not self._wait_for_peers:
+            self._start("starting")
+            return
         missing = self._peers_missing()
         if not missing and self._peers_found_at is None:
             # discovery completes on both sides a little later: let it settle, so every
             # subscriber gets sample 0 itself rather than a re-send
             self._peers_found_at = now
         if not missing and now - self._peers_found_at >= self._start_delay:
-            self.started = True
-            self.get_logger().info(f"peers found: starting {self.mode} at t=0")
-            self.stepping.start()
+            self._start("peers found: starting")
             return
         if not missing:
             return
