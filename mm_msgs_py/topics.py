@@ -54,6 +54,9 @@ RESETS: dict[str, tuple[str, ...]] = {
 }
 # plant/diagnostics: the plant's timing status, and its key for the node-clock time [ns] of
 # plant t = 0 (0 in lockstep, where the stamps are plant time)
+# Stamps within this of the node's wall clock are wall-clock stamps (real time); farther off,
+# they are plant time from 0 (lockstep, seen by a node that does not use sim time).
+WALL_CLOCK_STAMPS_NS = 3600 * 10**9
 TIMING_STATUS = "mm_plant: timing"
 TIME_ORIGIN_KEY = "time_origin_ns"
 

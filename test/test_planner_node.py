@@ -203,3 +203,40 @@ def test_planner_limits_are_typed_checked_and_read_only_at_run_time(namespace):
     ]:
         with pytest.raises(ParameterError, match=fragment):
             PlannerNode(namespace=namespace, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_after_the_first_sample_the_planner_follows_its_clock_and_stops_listening(graph):
+    """With sim time the node clock is plant time: the 1 kHz feedback subscription goes after
+    the first sample, and a goal still starts at the plant's present time."""
+    planner, arm, ex = graph
+    arm.send_feedback(0.5, math.radians(60.0))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    assert spin_until(ex, lambda: arm.feedback.get_subscription_count() == 0, 5.0)
+    arm.send_clock(2.25)  # the plant goes on (its feedback has no listener here now)
+    assert spin_until(ex, lambda: planner.get_clock().now().nanoseconds == 2_250_000_000, 5.0)
+    arm.goals.publish(goal_msg([GoalPoint(math.radians(80.0), 1.0)]))
+    assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+    assert planner.plan.start_time == pytest.approx(2.25, abs=1e-12)
+
+
+def test_without_sim_time_in_lockstep_the_planner_keeps_the_feedback_for_the_time(namespace):
+    planner = PlannerNode(namespace=namespace)  # stamps from 0: far from its wall clock
+    arm = FakeArm(namespace)
+    ex = SingleThreadedExecutor()
+    for node in (planner, arm):
+        ex.add_node(node)
+    try:
+        assert spin_until(ex, lambda: arm.feedback.get_subscription_count() > 0, 10.0)
+        assert spin_until(ex, lambda: arm.goals.get_subscription_count() > 0, 10.0)
+        arm.send_feedback(0.5, math.radians(60.0))
+        arm.send_feedback(3.0, math.radians(60.0))
+        assert spin_until(ex, lambda: planner.now_s() == 3.0, 5.0)
+        assert arm.feedback.get_subscription_count() == 1
+        arm.goals.publish(goal_msg([GoalPoint(math.radians(80.0), 1.0)]))
+        assert spin_until(ex, lambda: planner.plans_published == 2, 5.0)
+        assert planner.plan.start_time == pytest.approx(3.0, abs=1e-12)
+    finally:
+        for node in (planner, arm):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown()

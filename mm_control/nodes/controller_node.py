@@ -70,7 +70,6 @@ MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 # ~/state signals that are the command: 0 V while the supervisor has zeroed it
 ZEROED_SIGNALS = ("voltage", "voltage_unclamped")
 DEFAULT_MAX_FEEDBACK_AGE = 0.02  # s
-WALL_CLOCK_STAMPS = 3600 * 10**9  # ns: a delay beyond this means the stamps are plant time
 STATE_TOPIC = "~/state"
 SAFETY_TOPIC = "~/safety"
 
@@ -268,7 +267,7 @@ class ControllerNode(Node):
             return False
         now = self.get_clock().now().nanoseconds
         delay = now - stamp_ns
-        if abs(delay) > WALL_CLOCK_STAMPS:  # lockstep without sim time: stamps are plant time
+        if abs(delay) > topics.WALL_CLOCK_STAMPS_NS:  # lockstep, no sim time: plant-time stamps
             return False
         floor = self._delay_floor_ns
         if floor is not None:

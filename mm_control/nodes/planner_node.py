@@ -8,14 +8,16 @@ header.stamp = the plan's start, knots with positions, velocities, accelerations
 
 A goal's plan starts at its header.stamp when that is set (non-zero, as ros2_control's
 trajectory controllers read it: "start at this time"; a time in the past means now) and
-otherwise at its receipt: the stamp of the newest feedback sample, i.e. the plant's clock (sim
-time in lockstep, whatever the planner's own ``use_sim_time``; the wall clock in real time).
-The first feedback sample makes a plan that holds the measured link angle (published, so the
-tracking node holds it too). A new goal starts from the reference of the present plan at the
-start time, so it blends without a jump. A goal outside the link range, with a non-positive
-duration or non-increasing times, or before any feedback, is rejected with a logged reason,
-and the running plan continues. Feedback is taken raw: after the first sample only its stamp
-is read (8 bytes), so following the plant's clock costs next to nothing.
+otherwise at its receipt, on the plant's clock: the node clock where that is plant time (sim
+time in lockstep; the wall clock in real time, where the stamps are wall-clock times), else the
+stamp of the newest feedback sample (lockstep without ``use_sim_time``). The first feedback
+sample makes a plan that holds the measured link angle (published, so the tracking node holds
+it too); after it the planner unsubscribes from ``motors/feedback`` where its clock is plant
+time, so it wakes for goals and safety verdicts only. A new goal starts from the reference of
+the present plan at the start time, so it blends without a jump. A goal outside the link
+range, with a non-positive duration or non-increasing times, or before any feedback, is
+rejected with a logged reason, and the running plan continues. Feedback is taken raw: after
+the first sample only its stamp is read (8 bytes).
 """
 
 from __future__ import annotations
@@ -98,7 +100,7 @@ class PlannerNode(Node):
         self._pub = self.create_publisher(
             JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
         )
-        self.create_subscription(
+        self._feedback_sub: Any = self.create_subscription(
             JointState,
             topics.MOTOR_FEEDBACK,
             self._on_feedback,
@@ -131,7 +133,7 @@ class PlannerNode(Node):
             )
 
     def _on_feedback(self, data: bytes) -> None:
-        if self._latest_feedback_ns is not None:
+        if self._latest_feedback_ns is not None:  # (kept where the clock is not plant time)
             self._latest_feedback_ns = feedback_stamp_from_cdr(data)
             return
         try:
@@ -143,10 +145,22 @@ class PlannerNode(Node):
         self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)
         if self.plan is None:
             self._publish(CubicPlan.hold(fb.stamp_ns * 1e-9, self._measured_phi))
+        if self._clock_tells_plant_time(fb.stamp_ns):
+            # the node clock is plant time from now on: this subscription (a wake-up every
+            # sample, 17-25 % of a core at 1 kHz in real time) has done its job
+            self.destroy_subscription(self._feedback_sub)
+            self._feedback_sub = None
+
+    def _clock_tells_plant_time(self, stamp_ns: int) -> bool:
+        """Sim time (lockstep), or stamps on this node's wall clock (real time)."""
+        if self.get_parameter("use_sim_time").value:
+            return True
+        return abs(stamp_ns - self.get_clock().now().nanoseconds) < topics.WALL_CLOCK_STAMPS_NS
 
     def now_s(self) -> float:
-        """The plant's time: the newest feedback stamp (before any, the node clock)."""
-        if self._latest_feedback_ns is None:
+        """The plant's time: the node clock where that is plant time (sim time, or real time),
+        else (lockstep without sim time) the newest feedback stamp; before any, the clock."""
+        if self._feedback_sub is None or self._latest_feedback_ns is None:
             return self.get_clock().now().nanoseconds * 1e-9
         return self._latest_feedback_ns * 1e-9
 
