@@ -68,6 +68,7 @@ def test_report_chapter5_yaml_is_the_reports_controller(namespace, node_class):
         ("initial_mass_estimate", float("nan"), "initial_mass_estimate"),
         ("measurement.velocity_source", "tachometer", "velocity_source"),
         ("control_period", 0.0, "control_period"),
+        ("state_decimation", 0, "state_decimation"),
     ],
 )
 def test_bad_parameters_are_refused_naming_the_parameter(namespace, name, value, fragment):
@@ -128,6 +129,28 @@ def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor
     assert tracking.ignored_repeats == 2
     assert len(plant.mass) == 4 and all(0.35 <= m <= 2.0 for m in plant.mass)
     assert all(abs(v) <= 27.5 for v in plant.micro)
+
+
+def test_state_decimation_publishes_every_nth_state_and_answers_every_sample(
+    namespace, executor
+):
+    tracking = TrackingNode(
+        namespace=namespace, parameter_overrides=[Parameter("state_decimation", value=3)]
+    )
+    plant = FakePlant(namespace)
+    states: list[int] = []
+    plant.create_subscription(
+        JointState,
+        "mm_tracking_controller/state",
+        lambda m: states.append(m.header.stamp.nanosec),
+        qos_for(topics.TRACKING_STATE),
+    )
+    ex = connected(executor, tracking, plant)
+    for k in range(7):
+        plant.sample(k, math.radians(90.0))
+        spin_until(ex, lambda: False, 0.03)
+    assert spin_until(ex, lambda: len(plant.micro) == 7 and len(states) == 3, 5.0)
+    assert states == [0, 3_000_000, 6_000_000] and tracking.states_published == 3
 
 
 def test_a_tracking_node_started_late_gets_the_latched_plan(namespace, executor):

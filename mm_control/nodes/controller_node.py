@@ -86,6 +86,8 @@ class ControllerNode(Node):
         self.declare_parameter("counts_per_turn", 512)
         # real time: a sample this much later than the timeliest recent one is not answered
         self.declare_parameter("max_feedback_age", DEFAULT_MAX_FEEDBACK_AGE)
+        # ~/state on every Nth answered sample (1: all; recording and analysis want them all)
+        self.declare_parameter("state_decimation", 1)
         self.config = read_config(self, default_config())
         period = self.get_parameter("control_period").value
         if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
@@ -95,6 +97,11 @@ class ControllerNode(Node):
         if not isinstance(max_age, numbers.Real) or not 0.0 <= max_age <= 10.0:
             raise ParameterError(f"max_feedback_age = {max_age!r} s is outside [0, 10] s")
         self._max_age_ns = round(max_age * 1e9)
+        self._state_every = self.get_parameter("state_decimation").value
+        if not isinstance(self._state_every, int) or not 1 <= self._state_every <= 10**6:
+            raise ParameterError(
+                f"state_decimation = {self._state_every!r} is not a whole number in [1, 1e6]"
+            )
         self._delay_floor_ns: int | None = None
         # sim time is lockstep (and its clock reads 0 until the first /clock): never stale
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -349,23 +356,28 @@ class ControllerNode(Node):
                 "non-finite command replaced by 0 V", throttle_duration_sec=1.0
             )
             volts = 0.0
-        names, values = self.state_signals()
-        if names and verdict.mode == ZEROED:  # the law is not run: say what goes out
-            values = [
-                t if n == "t" else 0.0 if n in ZEROED_SIGNALS else v
-                for n, v in zip(names, values, strict=True)
-            ]
-        if names:
-            names, values = [*names, "safety_mode"], [*values, verdict.mode]
-            state = self._state_msg
-            ns_to_stamp(fb.stamp_ns, state.header.stamp)
-            if len(state.name) != len(names):  # the names do not change: set them once
-                state.name = list(names)
-            state.position = [float(v) for v in values]
-            self._state_pub.publish(state)
-            self.states_published += 1
+        if self.answered % self._state_every == 0:
+            self._publish_state(t, fb.stamp_ns, verdict.mode)
         # The command goes last: it lets the plant step, so everything this node says about
         # sample k (state, estimate) is out before sample k + 1 can exist.
         self._command.data = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
         self._command_pub.publish(self._command)
         self.answered += 1
+
+    def _publish_state(self, t: float, stamp_ns: int, mode: int) -> None:
+        """``~/state``: the law's signals at this sample, and the supervisor's mode."""
+        names, values = self.state_signals()
+        if names and mode == ZEROED:  # the law is not run: say what goes out
+            values = [
+                t if n == "t" else 0.0 if n in ZEROED_SIGNALS else v
+                for n, v in zip(names, values, strict=True)
+            ]
+        if names:
+            names, values = [*names, "safety_mode"], [*values, mode]
+            state = self._state_msg
+            ns_to_stamp(stamp_ns, state.header.stamp)
+            if len(state.name) != len(names):  # the names do not change: set them once
+                state.name = list(names)
+            state.position = [float(v) for v in values]
+            self._state_pub.publish(state)
+            self.states_published += 1
