@@ -65,10 +65,19 @@ def cheapest_executor() -> Any:
 
 
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
+    """Init rclpy with ``args`` (None: sys.argv), build the node, spin it to the end."""
+    return run_nodes([node_factory], args)
+
+
+def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] | None) -> int:
+    """Several nodes in one process on one executor, as a component container holds them:
+    each is built in turn (a configuration error in any stops all, exit 2) and they spin
+    until a signal, or until one of them is ``finished`` (the plant at its duration)."""
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
+    from mm_msgs_py.parameters import composed_nodes
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
     # rclpy's signal handler shuts the context down and then calls the handler it replaced;
@@ -77,7 +86,7 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
     # spin loop below end on the shut-down context instead.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _let_rclpy_shut_down)
-    node = None
+    nodes: list[Any] = []
     executor = None
     segments: set = set()
     code = EXIT_OK
@@ -92,14 +101,17 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
         return EXIT_CONFIG_ERROR
     try:
         _RCLPY_UP[0] = True
-        node = node_factory()
-        # What exists now lives as long as the node: keep it out of the collector's way (full
+        with composed_nodes():  # (a typo is what no node of the process declares)
+            for factory in node_factories:
+                nodes.append(factory())
+        # What exists now lives as long as the nodes: keep it out of the collector's way (full
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
         gc.collect()
         gc.freeze()
         executor = cheapest_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "finished", False):
+        for node in nodes:
+            executor.add_node(node)
+        while rclpy.ok() and not any(getattr(node, "finished", False) for node in nodes):
             executor.spin_once(timeout_sec=0.1)
     except (ParameterError, ParameterException) as err:  # (rclpy's: a value of another type)
         print(f"[mm_arm] configuration error: {err}", file=sys.stderr)
@@ -117,14 +129,20 @@ def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None)
         code = EXIT_OK
     finally:
         segments = mapped_segments()  # before shutdown unmaps them
-        if node is not None:
-            counts = getattr(node, "published_counts", None)
-            if callable(counts):  # for soak tests: what this node sent, to compare with a bag
-                print(f"[mm_arm] published {json.dumps(counts())}", file=sys.stderr, flush=True)
-            if executor is not None:  # (the EventsExecutor holds the node's handles till then)
+        counts: dict[str, int] = {}
+        for node in nodes:
+            published = getattr(node, "published_counts", None)
+            if callable(published):  # for soak tests: what was sent, to compare with a bag
+                counts.update(published())
+        if any(callable(getattr(node, "published_counts", None)) for node in nodes):
+            print(f"[mm_arm] published {json.dumps(counts)}", file=sys.stderr, flush=True)
+        for node in nodes:
+            if executor is not None:  # (the EventsExecutor holds the nodes' handles till then)
                 executor.remove_node(node)
-                executor.shutdown()
-                executor = None
+        if executor is not None:
+            executor.shutdown()
+            executor = None
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         orphaned_segments_removed(segments)

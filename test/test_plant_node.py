@@ -53,6 +53,20 @@ def test_lockstep_node_streams_the_same_samples_as_the_offline_model(namespace, 
         assert fb.macro_counts == math.floor(truth.macro_angle * 512 / (2 * math.pi))
 
 
+def test_ground_truth_decimation_publishes_every_nth_sample_and_all_the_feedback(
+    namespace, executor
+):
+    plant = make_plant(namespace, duration=0.3, ground_truth_decimation=10)
+    commander = ScriptedCommander(demo_profile, namespace=namespace)
+    executor.add_node(plant)
+    executor.add_node(commander)
+    assert spin_until(executor, lambda: plant.finished, 60.0)
+    spin_until(executor, lambda: len(commander.truth) >= 31, 5.0)
+    assert [fb.stamp_ns for fb in commander.feedback] == [k * 1_000_000 for k in range(301)]
+    assert [t.stamp_ns for t in commander.truth] == [k * 10_000_000 for k in range(31)]
+    assert plant.published_counts()[plant.resolve_topic_name("plant/ground_truth")] == 31
+
+
 def test_plant_waits_for_a_late_peer_then_runs(namespace, executor):
     plant = make_plant(namespace, duration=0.05)
     executor.add_node(plant)

@@ -49,7 +49,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -67,6 +66,7 @@ from mm_control.bags.writer import (
 )
 from mm_msgs_py import topics
 from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.parameters import INT64_MAX, declare, finish_parameters
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.validation import ParameterError
 
@@ -131,11 +131,19 @@ class RecorderNode(Node):
         output = p("output", "", "bag directory (must not exist); '' = results/recording_<time>")
         listed = p("topics", Parameter.Type.STRING_ARRAY, "topics to record; [] = the graph's")
         regex = p("topic_regex", "", "record topics whose resolved name matches (re.search)")
-        self.queue_depth = p("queue_depth", DEFAULT_QUEUE_DEPTH, "subscription history depth")
-        chunk_bytes = p("chunk_bytes", DEFAULT_CHUNK_BYTES, "MCAP chunk size [bytes]")
-        chunk_period = p("chunk_period", DEFAULT_CHUNK_PERIOD, "write a chunk at least every [s]")
-        discovery = p("discovery_period", 1.0, "look for new topics every [s wall]")
-        poll_period = p("poll_period", DEFAULT_POLL_PERIOD, "take waiting messages every [s wall]")
+        count = (1, INT64_MAX)  # (low, high[, constraints]): what the checks below accept
+        period = (0.0, float("inf"), "> 0")
+        self.queue_depth = p(
+            "queue_depth", DEFAULT_QUEUE_DEPTH, "subscription history depth", *count
+        )
+        chunk_bytes = p("chunk_bytes", DEFAULT_CHUNK_BYTES, "MCAP chunk size [bytes]", *count)
+        chunk_period = p(
+            "chunk_period", DEFAULT_CHUNK_PERIOD, "write a chunk at least every [s]", *period
+        )
+        discovery = p("discovery_period", 1.0, "look for new topics every [s wall]", *period)
+        poll_period = p(
+            "poll_period", DEFAULT_POLL_PERIOD, "take waiting messages every [s wall]", *period
+        )
         if not isinstance(self.queue_depth, int) or self.queue_depth < 1:
             raise ParameterError(f"queue_depth = {self.queue_depth!r} must be an integer >= 1")
         if not isinstance(chunk_bytes, int) or chunk_bytes < 1:
@@ -151,6 +159,7 @@ class RecorderNode(Node):
             self._regex = re.compile(regex) if regex else None
         except re.error as err:
             raise ParameterError(f"topic_regex = {regex!r} is not a valid regex: {err}") from None
+        finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
 
         # Resolved graph topics -> type; the explicit list, resolved.
         self._graph = {self.resolve_topic_name(t): (t, ty) for t, ty in topics.TOPIC_TYPES.items()}
@@ -203,10 +212,28 @@ class RecorderNode(Node):
         )
 
     # --- parameters ----------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, doc: str) -> Any:
-        self.declare_parameter(name, default, ParameterDescriptor(description=doc))
-        param = self.get_parameter_or(name, Parameter(name, Parameter.Type.NOT_SET))
-        return param.value
+    def _declare(
+        self,
+        name: str,
+        default: Any,
+        doc: str,
+        low: float | None = None,
+        high: float | None = None,
+        constraints: str = "",
+    ) -> Any:
+        """Declare a parameter of the type of ``default`` (rclpy refuses another type at
+        start), read-only (the node reads it once, at start), with its range ``low``..``high``
+        (``finish_parameters`` applies it) and other ``constraints``; return its value."""
+        return declare(
+            self,
+            name,
+            default,
+            doc,
+            low=low,
+            high=high,
+            dynamic_typing=False,
+            constraints=constraints,
+        )
 
     # --- selection and subscriptions -----------------------------------------------------
     def _wanted(self, resolved: str) -> bool:

@@ -61,10 +61,16 @@ from mm_msgs_py.messages import (
     ns_to_stamp,
 )
 from mm_msgs_py.node_runtime import serve_trigger
-from mm_msgs_py.parameters import declare_config, read_config, refuse_run_time_changes
+from mm_msgs_py.parameters import (
+    declare,
+    declare_config,
+    finish_parameters,
+    read_config,
+    refuse_run_time_changes,
+)
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
-from mm_msgs_py.validation import ParameterError
+from mm_msgs_py.validation import ParameterError, spec_of
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 # ~/state signals that are the command: 0 V while the supervisor has zeroed it
@@ -81,13 +87,49 @@ class ControllerNode(Node):
         super().__init__(node_name, **kwargs)
         # Parameters: the whole ControllerConfig (dotted names, defaults = our best
         # controller, config/controllers.yaml) plus the sampling facts both nodes need.
+        # All read-only at run time; the four below are typed by rclpy (1 is not a float here),
+        # their ranges are the ones checked below.
         declare_config(self, default_config())
-        self.declare_parameter("control_period", 0.001)
-        self.declare_parameter("counts_per_turn", 512)
+        declare(
+            self,
+            "control_period",
+            0.001,
+            "T: the plant's sample and command period [s]",
+            low=1e-5,
+            high=0.1,
+            dynamic_typing=False,
+        )
+        cpt = spec_of(Transmission, "counts_per_turn")
+        declare(
+            self,
+            "counts_per_turn",
+            512,
+            f"{cpt.doc} (the plant's)",
+            low=cpt.low,
+            high=cpt.high,
+            dynamic_typing=False,
+        )
         # real time: a sample this much later than the timeliest recent one is not answered
-        self.declare_parameter("max_feedback_age", DEFAULT_MAX_FEEDBACK_AGE)
+        declare(
+            self,
+            "max_feedback_age",
+            DEFAULT_MAX_FEEDBACK_AGE,
+            "real time: a sample this much later than the timeliest recent one is not answered"
+            " [s]",
+            low=0.0,
+            high=10.0,
+            dynamic_typing=False,
+        )
         # ~/state on every Nth answered sample (1: all; recording and analysis want them all)
-        self.declare_parameter("state_decimation", 1)
+        declare(
+            self,
+            "state_decimation",
+            1,
+            "publish ~/state on every Nth answered sample (1: all)",
+            low=1,
+            high=10**6,
+            dynamic_typing=False,
+        )
         self.config = read_config(self, default_config())
         period = self.get_parameter("control_period").value
         if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
@@ -102,6 +144,7 @@ class ControllerNode(Node):
             raise ParameterError(
                 f"state_decimation = {self._state_every!r} is not a whole number in [1, 1e6]"
             )
+        finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self._delay_floor_ns: int | None = None
         # sim time is lockstep (and its clock reads 0 until the first /clock): never stale
         self._sim_time = bool(self.get_parameter("use_sim_time").value)

@@ -26,7 +26,6 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -48,10 +47,16 @@ from mm_msgs_py.messages import (
     stamp_to_ns,
 )
 from mm_msgs_py.node_runtime import run_node
-from mm_msgs_py.parameters import declare_config, read_config, refuse_run_time_changes
+from mm_msgs_py.parameters import (
+    declare,
+    declare_config,
+    finish_parameters,
+    read_config,
+    refuse_run_time_changes,
+)
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
-from mm_msgs_py.validation import ParameterError
+from mm_msgs_py.validation import ParameterError, spec_of
 
 
 def plan_to_knots(plan: CubicPlan) -> TrajectoryKnots:
@@ -77,13 +82,11 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_planner", **kwargs)
-        # typed and range-checked by PlannerLimits (a whole number for a float is fine)
+        # typed and range-checked by PlannerLimits (a whole number for a float is fine); all
+        # read-only at run time
         declare_config(self, PlannerLimits())
-        self.declare_parameter(
-            "counts_per_turn",
-            512,
-            ParameterDescriptor(description="encoder counts per motor turn", dynamic_typing=True),
-        )
+        cpt = spec_of(Transmission, "counts_per_turn")
+        declare(self, "counts_per_turn", 512, cpt.doc, low=cpt.low, high=cpt.high)
         try:
             self.limits = read_config(self, PlannerLimits())
             self._transmission = Transmission(
@@ -91,6 +94,7 @@ class PlannerNode(Node):
             )
         except PlanningError as err:  # (the limits' consistency: min below max)
             raise ParameterError(str(err)) from None
+        finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.add_on_set_parameters_callback(refuse_run_time_changes)
         self.plan: CubicPlan | None = None
         self.plans_published = 0

@@ -12,8 +12,14 @@ import numbers
 from typing import Any
 
 from mm_msgs_py.units import Transmission
-from mm_msgs_py.validation import ParameterError
-from mm_sim.model.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
+from mm_msgs_py.validation import ParameterError, spec_of
+from mm_sim.model.params import (
+    ELECTRICAL_MODELS,
+    AmplifierParams,
+    InitialConditions,
+    PlantParams,
+    SensorParams,
+)
 
 MODES = ("lockstep", "realtime")
 
@@ -37,6 +43,10 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
         " a real-time plant publishes from the start, its watchdog holding 0 V until commands"
         " come, as the arm's driver does)",
     ),
+    "ground_truth_decimation": (
+        1,
+        "publish plant/ground_truth every Nth sample (1: all; the analysis wants them all)",
+    ),
     "startup_timeout": (0.0, "lockstep: fail if peers are missing this long [s]; 0 = wait"),
     "min_feedback_subscribers": (1, "wait for this many feedback subscribers before sample 0"),
     "start_delay": (0.25, "wait this long [s wall] after the peers are found, before sample 0"),
@@ -58,6 +68,48 @@ def default_for(name: str, mode: str) -> Any:
 
 
 POSITIVE_WALL_TIMES = ("peer_timeout", "resend_period", "watchdog_timeout")
+
+# What ``ros2 param describe`` shows besides the description. Ranges: the model's fields
+# (the dataclass declarations) ...
+MODEL_FIELDS: dict[str, tuple[type, str]] = {
+    "payload_mass": (InitialConditions, "payload_mass"),
+    "initial_link_angle": (InitialConditions, "link_angle"),
+    "initial_nut_position": (InitialConditions, "nut_position"),
+    "control_period": (PlantParams, "control_period"),
+    "counts_per_turn": (Transmission, "counts_per_turn"),
+    "back_emf_noise_std": (SensorParams, "back_emf_noise_std"),
+    "velocity_filter_time_constant": (SensorParams, "velocity_filter_time_constant"),
+    "current_noise_std": (SensorParams, "current_noise_std"),
+    "overcurrent_trip_current": (AmplifierParams, "overcurrent_trip_current"),
+}
+# ... and the checks of ``plant_config``: (low, high, whole number)
+INT64_MAX = 2**63 - 1
+NODE_LIMITS: dict[str, tuple[float, float, bool]] = {
+    "seed": (0, INT64_MAX, True),
+    "min_feedback_subscribers": (1, INT64_MAX, True),
+    "ground_truth_decimation": (1, INT64_MAX, True),
+    **{name: (0.0, math.inf, False) for name in ("duration", "startup_timeout", "start_delay")},
+    **{name: (0.0, math.inf, False) for name in POSITIVE_WALL_TIMES},  # (> 0: a constraint)
+}
+CONSTRAINTS: dict[str, str] = {
+    "mode": "one of " + ", ".join(MODES),
+    "electrical_model": "one of " + ", ".join(ELECTRICAL_MODELS),
+    **{name: "> 0" for name in POSITIVE_WALL_TIMES},
+}
+
+
+def limits_of(name: str) -> tuple[float, float, bool] | None:
+    """(low, high, whole number) of the closed range of numeric parameter ``name``; None for
+    a string or a flag."""
+    if name in MODEL_FIELDS:
+        spec = spec_of(*MODEL_FIELDS[name])
+        return spec.low, spec.high, spec.integer
+    return NODE_LIMITS.get(name)
+
+
+def read_only(name: str) -> bool:
+    """Whether parameter ``name`` is fixed once the node runs (all but ``RUNTIME_SETTABLE``)."""
+    return name not in RUNTIME_SETTABLE
 
 
 def typed_value(name: str, value: Any) -> Any:
@@ -94,14 +146,9 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
     for name in POSITIVE_WALL_TIMES:
         if not isinstance(values[name], (int, float)) or not values[name] > 0:
             raise ParameterError(f"{name} = {values[name]!r} s must be a number > 0")
-    if (
-        not isinstance(values["min_feedback_subscribers"], int)
-        or values["min_feedback_subscribers"] < 1
-    ):
-        raise ParameterError(
-            f"min_feedback_subscribers = {values['min_feedback_subscribers']!r} must be an "
-            "integer >= 1"
-        )
+    for name in ("min_feedback_subscribers", "ground_truth_decimation"):
+        if not isinstance(values[name], int) or values[name] < 1:
+            raise ParameterError(f"{name} = {values[name]!r} must be an integer >= 1")
     for name in ("startup_timeout", "duration", "start_delay"):
         if not isinstance(values[name], (int, float)) or not values[name] >= 0:
             raise ParameterError(f"{name} = {values[name]!r} s must be a number >= 0")

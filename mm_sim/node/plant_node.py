@@ -31,7 +31,9 @@ from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -41,16 +43,20 @@ from std_msgs.msg import Float64
 from mm_msgs_py import topics
 from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
 from mm_msgs_py.node_runtime import PeerTimeoutError, run_node, serve_trigger
+from mm_msgs_py.parameters import declare, finish_parameters
 from mm_msgs_py.qos import publisher_qos_for, qos_for
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.model.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
 from mm_sim.model.params import InitialConditions
 from mm_sim.model.plant import JointPlant
 from mm_sim.model.plant_parameters import (
+    CONSTRAINTS,
     PARAMETERS,
     RUNTIME_SETTABLE,
     default_for,
+    limits_of,
     plant_config,
+    read_only,
     typed_value,
 )
 from mm_sim.node.command_log import BadCommandLog
@@ -66,14 +72,25 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_plant", **kwargs)
-        # (types are checked here, not by rclpy: a whole number for a float is fine, a wrong
-        # type is named with its range); "mode" first: some defaults depend on it
+        # (types and ranges are checked here first, not by rclpy: a whole number for a float is
+        # fine, a wrong type is named with its range); "mode" first: some defaults depend on it
         for name in ["mode", *(n for n in PARAMETERS if n != "mode")]:
-            descriptor = ParameterDescriptor(description=PARAMETERS[name][1], dynamic_typing=True)
             mode = self.get_parameter("mode").value if name != "mode" else "lockstep"
-            self.declare_parameter(name, default_for(name, str(mode)), descriptor)
+            low, high, whole = limits_of(name) or (None, None, None)
+            declare(
+                self,
+                name,
+                default_for(name, str(mode)),
+                PARAMETERS[name][1],
+                low=low,
+                high=high,
+                integer=whole,
+                read_only=read_only(name),
+                constraints=CONSTRAINTS.get(name, ""),
+            )
         values = {name: typed_value(name, self.get_parameter(name).value) for name in PARAMETERS}
         self.params, initial = plant_config(values)
+        finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.mode: str = values["mode"]
         self.duration: float = float(values["duration"])
         self._startup_timeout = float(values["startup_timeout"])
@@ -134,8 +151,10 @@ class PlantNode(Node):
         self._truth_msg = JointState()
         self._clock_msg = Clock()
         self._diag_every = max(1, round(DIAGNOSTICS_PERIOD / self.params.control_period))
+        self._truth_every = int(values["ground_truth_decimation"])
         self.feedback_published = 0
-        self.samples_published = 0
+        self.samples_published = 0  # samples sent (each has a /clock tick in lockstep)
+        self.truth_published = 0
         self.started = False
         self._created = time.monotonic()
         self._last_wait_log = 0.0
@@ -147,7 +166,10 @@ class PlantNode(Node):
                 self, float(values["resend_period"]), float(values["peer_timeout"])
             )
         )
-        self._supervise_timer = self.create_timer(0.02, self._supervise)
+        # The plant owns time: its timers run on the steady clock whatever ``use_sim_time``
+        # says (on sim time they would wait for the /clock the plant itself publishes).
+        self.steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
+        self._supervise_timer = self.create_timer(0.02, self._supervise, clock=self.steady)
         self.get_logger().info(
             f"mm_plant up: mode={self.mode}, model={self.params.electrical_model}, "
             f"T={self.params.control_period} s, m={self.plant.payload_mass} kg, "
@@ -187,7 +209,7 @@ class PlantNode(Node):
     def published_counts(self) -> dict[str, int]:
         """Messages this node published, by resolved topic (compare with a recording)."""
         counts = {
-            self._truth_pub.topic_name: self.samples_published,
+            self._truth_pub.topic_name: self.truth_published,
             self._feedback_pub.topic_name: self.feedback_published + self.stepping.resends,
         }
         if self._clock_pub is not None:
@@ -361,9 +383,11 @@ class PlantNode(Node):
             self._clock_pub.publish(self._clock_msg)
         sample = self.faults.deliver(self.plant.feedback)
         events = self.faults.drain_events() if self.faults.events else None
-        truth = self.plant.ground_truth.to_msg(self._truth_msg)
-        ns_to_stamp(stamp, truth.header.stamp)
-        self._truth_pub.publish(truth)
+        if self.plant.step_index % self._truth_every == 0:
+            truth = self.plant.ground_truth.to_msg(self._truth_msg)
+            ns_to_stamp(stamp, truth.header.stamp)
+            self._truth_pub.publish(truth)
+            self.truth_published += 1
         self.samples_published += 1
         if events:
             self._publish_fault_events(events, offset)

@@ -46,7 +46,7 @@ class RealtimeStepping(Stepping):
         self.time_origin_ns = self.node.get_clock().now().nanoseconds
         # the newest commands before sample 0 count as received then
         self.commands = [command_history(now, c[-1][1]) for c in self.commands]
-        self._timer = self.node.create_timer(self.period, self.tick)
+        self._timer = self.node.create_timer(self.period, self.tick, clock=self.node.steady)
         self.node.publish_sample()
 
     def sample_out(self, resend: bool) -> None:
