@@ -24,6 +24,7 @@
         max_speed: 0.3
         max_accel: 3.0
         nut_margin: 0.002
+        filtered: true
     estimator:
       kind: least_squares
       mass_min: 0.35
@@ -31,6 +32,7 @@
       sm_filter_bandwidth: 10.0
       sm_switching_amplitude: 1.65
       sm_boundary_layer: 0.0
+      sm_relay: centred
       ls_filter_bandwidth: 200.0
       ls_initial_covariance: 10.0
       ls_max_covariance: 10.0

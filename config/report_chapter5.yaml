@@ -1,8 +1,9 @@
-# The report's chapter-5 choice: feedback linearization + sliding-mode payload estimation,
-# Kp = diag(49, 16), Kd = diag(14, 8), lambda = (1, 0.1), the 10/(s+10) estimator filter
+# The report's chapter-5 controller, as the report gives it: feedback linearization,
+# Kp = diag(49, 16), Kd = diag(14, 8), lambda = (1, 0.1); the sliding-mode relay switches the
+# model's payload between the estimator's bounds (0.35 kg when s*Y > 0, else 2 kg), filtered
+# by 10/(s+10), the filtered estimate used by both laws; no boundary layer; the nut target
+# stepped to m_hat g l / (k r). Our variant: report_chapter5_tuned.yaml (docs/controllers.md).
 # (a test keeps this file equal to mm_control.laws.controller_config.report_chapter5_config()).
-# Two additions the report does not specify: a boundary layer on the relay and a nut
-# reference filter (see mm_control/controller_config.py).
 /**:
   ros__parameters:
     law: feedback_linearization
@@ -18,17 +19,19 @@
         kd: 8.0
         lam: 0.1
       reference:
-        bandwidth: 10.0
-        max_speed: 0.45
-        max_accel: 5.0
+        bandwidth: 20.0
+        max_speed: 0.3
+        max_accel: 3.0
         nut_margin: 0.002
+        filtered: false
     estimator:
       kind: sliding_mode
       mass_min: 0.35
       mass_max: 2.0
       sm_filter_bandwidth: 10.0
       sm_switching_amplitude: 1.65
-      sm_boundary_layer: 500.0
+      sm_boundary_layer: 0.0
+      sm_relay: bounds
       ls_filter_bandwidth: 200.0
       ls_initial_covariance: 10.0
       ls_max_covariance: 10.0

@@ -16,7 +16,11 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from mm_control.laws.controller_config import default_config, report_chapter5_config  # noqa: E402
+from mm_control.laws.controller_config import (  # noqa: E402
+    default_config,
+    report_chapter5_config,
+    report_chapter5_tuned_config,
+)
 from mm_control.laws.planner import ViaPoint, plan_cubic  # noqa: E402
 from mm_control.nodes.balancing_node import BalancingNode  # noqa: E402
 from mm_control.nodes.planner_node import plan_to_knots  # noqa: E402
@@ -48,6 +52,17 @@ def test_built_in_defaults_equal_controllers_yaml_and_the_best_controller(namesp
 
 
 @pytest.mark.parametrize("node_class", [TrackingNode, BalancingNode])
+def test_report_chapter5_tuned_yaml_is_the_tuned_variant(namespace, node_class):
+    node = node_class(namespace=namespace, cli_args=params_file("report_chapter5_tuned.yaml"))
+    try:
+        assert node.config == report_chapter5_tuned_config()
+        assert node.config.estimator.sm_relay == "centred"
+        assert node.config.balancing.reference.filtered
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize("node_class", [TrackingNode, BalancingNode])
 def test_report_chapter5_yaml_is_the_reports_controller(namespace, node_class):
     node = node_class(namespace=namespace, cli_args=params_file("report_chapter5.yaml"))
     try:
@@ -56,6 +71,9 @@ def test_report_chapter5_yaml_is_the_reports_controller(namespace, node_class):
         assert (node.config.tracking.gains.kp, node.config.tracking.gains.kd) == (49.0, 14.0)
         assert (node.config.balancing.gains.kp, node.config.balancing.gains.kd) == (16.0, 8.0)
         assert (node.config.tracking.gains.lam, node.config.balancing.gains.lam) == (1.0, 0.1)
+        assert node.config.estimator.sm_relay == "bounds"
+        assert node.config.estimator.sm_boundary_layer == 0.0
+        assert not node.config.balancing.reference.filtered
     finally:
         node.destroy_node()
 
@@ -131,9 +149,7 @@ def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor
     assert all(abs(v) <= 27.5 for v in plant.micro)
 
 
-def test_state_decimation_publishes_every_nth_state_and_answers_every_sample(
-    namespace, executor
-):
+def test_state_decimation_publishes_every_nth_state_and_answers_every_sample(namespace, executor):
     tracking = TrackingNode(
         namespace=namespace, parameter_overrides=[Parameter("state_decimation", value=3)]
     )

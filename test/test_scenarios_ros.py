@@ -26,9 +26,11 @@ def assert_inside_hardware_limits(result, peak_torque_factor: float = 4.0) -> No
     assert result.limit_violations(peak_torque_factor) == []
 
 
-def test_report_chapter5_with_the_report_controller(namespace):
+def test_report_chapter5_with_the_tuned_report_controller(namespace):
     result = run_graph(
-        chapter5_move(3.0), params_file=str(CONFIG / "report_chapter5.yaml"), namespace=namespace
+        chapter5_move(3.0),
+        params_file=str(CONFIG / "report_chapter5_tuned.yaml"),
+        namespace=namespace,
     )
     end = result.at(3.0)
     assert abs(result.error[end]) < 0.5 * DEG, "error at the end of the move"

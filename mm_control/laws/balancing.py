@@ -36,6 +36,7 @@ class BalanceReferenceConfig(Validated):
     max_speed: float = quantity(0.3, "m/s", 1e-4, 10.0, "bound on a_r' (rating: 0.5 m/s)")
     max_accel: float = quantity(3.0, "m/s^2", 1e-3, 1e3, "bound on a_r''")
     nut_margin: float = quantity(0.002, "m", 0.0, 0.1, "a_d keeps this far from the travel ends")
+    filtered: bool = True  # False: a_r = a_d (the report's stepped target, a_r' = a_r'' = 0)
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,9 @@ class BalanceReferenceFilter:
     def update(self, dt: float, target: float, measured: float) -> tuple[float, float, float]:
         """Advance over the period that just ended, then return the reference at its end."""
         c = self.config
+        if not c.filtered:
+            self.position, self.rate, self.accel = target, 0.0, 0.0
+            return target, 0.0, 0.0
         if self.position is None:
             self.position, self.rate, self.accel = measured, 0.0, 0.0
         else:

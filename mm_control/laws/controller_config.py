@@ -5,16 +5,27 @@ the gains of both axes, the payload estimator, the velocity source and the initi
 estimate; ``build_controllers`` turns it into the two law objects
 (``update(t, dt, measurement) -> volts``) on a nominal ``VoltageModel``.
 
-``report_chapter5_config()``: feedback linearization + sliding-mode estimation with the 10/(s+10)
-filter, K_p = diag(49, 16), K_d = diag(14, 8), lambda = (1, 0.1) (report chapter 5). Two
-additions the report does not specify: the nut reference filter (w_n = 10 rad/s, 0.45 m/s,
-5 m/s^2; the report steps the target) and a boundary layer sat(s Y / 500) on the relay. The
-report assumed noiseless measurements; with the amplifier's back-EMF noise (about 0.5 rad/s
-after its filter) a pure sgn(s Y) switches on noise whenever s is near zero, and with the
-estimate clamped at the 2 kg bound those switches only pull it down: in the chapter-5 run it
-dipped to 1.87-1.89 kg after 3 s (within 5 % for good only from 4.7-5.0 s) and the nut strayed
-up to 8 mm from the estimate's balance point 2-2.5 s after the move. With the layer: within
-5 % from 1.08 s, nut within 0.33 mm.
+``report_chapter5_config()``: the report's chapter-5 algorithm as written. Feedback
+linearization, K_p = diag(49, 16), K_d = diag(14, 8), lambda = (1, 0.1); the sliding-mode
+relay switches the model's payload between the estimator's bounds (0.35 kg when s Y > 0, else
+2 kg: ``sm_relay: bounds``, no boundary layer), filtered by 10/(s+10), and that filtered
+estimate is what both laws use; the nut target is stepped to m_hat g l / (k r) (no reference
+filter). On the chapter-5 move (2 kg unknown, from 0.35 kg, 60 -> 90 deg in 3 s, 1 kHz,
+back-EMF velocity) it gives a 4.09 deg peak error (report figure 5-2: about 4.1), m_hat(1.5 s)
+= 1.89 kg, 0.74 deg at the move's end (the report's continuous simulation: 0.3 deg; sampling
+the relay at 1 kHz with the amplifier's back-EMF noise and lag keeps the mean of the relay,
+the estimate, about 0.1 kg short of 2 kg) and commands of at most 14.2 / 13.0 V.
+
+``report_chapter5_tuned_config()``: the same gains with three changes. The relay is centred on
+the estimate (m_hat -+ 1.65 kg: a symmetric sign-gradient law, where relay levels at the range
+ends bias the mean towards the range centre), a boundary layer sat(s Y / 500) replaces sgn
+(the report assumed noiseless measurements; with the back-EMF noise, about 0.5 rad/s after
+the amplifier's filter, a pure sgn switches on noise whenever s is near zero, and with the
+estimate at the 2 kg bound those switches only pull it down), and a nut reference filter
+(w_n = 10 rad/s, 0.45 m/s, 5 m/s^2) in place of the stepped target. The same move: 2.74 deg
+peak, m_hat within 5 % from 1.08 s, 0.16 deg at the move's end, the nut within 0.33 mm of the
+estimate's balance point; the price is the macro command at the 27.5 V rail while the nut
+follows its filtered reference.
 
 ``default_config()``: our tuning. Feedback linearization with a stiffer micro loop
 (K_p = 2500, K_d = 100: double pole at -50 rad/s) and least-squares estimation (H(s) =
@@ -90,7 +101,20 @@ class ControllerConfig(Validated):
 
 
 def report_chapter5_config() -> ControllerConfig:
-    """FL + sliding mode, K_p = diag(49, 16), K_d = diag(14, 8), lambda = (1, 0.1)."""
+    """The report's chapter 5: FL + the relay between the bounds, K_p = diag(49, 16),
+    K_d = diag(14, 8), lambda = (1, 0.1), 10/(s+10), the nut target stepped."""
+    return ControllerConfig(
+        tracking=TrackingConfig(gains=AxisGains(kp=49.0, kd=14.0, lam=1.0)),
+        balancing=BalancingConfig(
+            gains=AxisGains(kp=16.0, kd=8.0, lam=0.1),
+            reference=BalanceReferenceConfig(filtered=False),
+        ),
+        estimator=EstimatorConfig(kind="sliding_mode", sm_relay="bounds"),
+    )
+
+
+def report_chapter5_tuned_config() -> ControllerConfig:
+    """The report's gains with a centred relay, a boundary layer and a nut reference filter."""
     return ControllerConfig(
         tracking=TrackingConfig(gains=AxisGains(kp=49.0, kd=14.0, lam=1.0)),
         balancing=BalancingConfig(

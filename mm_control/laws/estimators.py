@@ -12,7 +12,10 @@ payload about the present estimate,
 
     m_sw = m_hat - rho sgn(s Y),
 
-satisfies the condition for every payload within rho of m_hat. Signs: s > 0 means the link is
+satisfies the condition for every payload within rho of m_hat (``sm_relay: centred``). The
+report's own relay (``sm_relay: bounds``) switches between the range ends instead, m_sw =
+mass_min when s Y > 0 and mass_max otherwise, which satisfies it for every payload in the
+range. Signs: s > 0 means the link is
 beyond its reference; at 0 < phi < pi, Y < 0 (gravity dominates), so s > 0 (the link sags
 forward) switches to the heavier model, as it must. The report's separate relays for M~ (on
 sgn(s q_r'')) and G~ (on sgn(s)) are the two halves of this one relay on sgn(s Y) for the one
@@ -58,6 +61,7 @@ from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 
 ESTIMATOR_KINDS = ("sliding_mode", "least_squares", "none")
+SM_RELAYS = ("centred", "bounds")
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,7 @@ class EstimatorConfig(Validated):
     sm_boundary_layer: float = quantity(
         0.0, "V/(kg s)", 0.0, 1e6, "eps of sat(s Y / eps); 0 = sgn"
     )
+    sm_relay: str = "centred"  # centred: m_hat -+ rho; bounds: mass_min or mass_max (report)
     # least squares (section 4-3)
     ls_filter_bandwidth: float = quantity(200.0, "rad/s", 0.01, 1e4, "w of H(s) = w/(s+w)")
     ls_initial_covariance: float = quantity(
@@ -95,6 +100,10 @@ class EstimatorConfig(Validated):
         if self.kind not in ESTIMATOR_KINDS:
             raise ParameterError(
                 f"EstimatorConfig.kind = {self.kind!r} is not one of {ESTIMATOR_KINDS}"
+            )
+        if self.sm_relay not in SM_RELAYS:
+            raise ParameterError(
+                f"EstimatorConfig.sm_relay = {self.sm_relay!r} is not one of {SM_RELAYS}"
             )
         if not self.mass_min <= self.mass_max:
             raise ParameterError(
@@ -156,8 +165,10 @@ class SlidingModeEstimator(PayloadEstimator):
             u = min(max(x / c.sm_boundary_layer, -1.0), 1.0)
         else:
             u = (x > 0.0) - (x < 0.0)
-        # the relay switches the model's payload by +-rho about the present estimate
-        self.signal = self.mass_estimate - c.sm_switching_amplitude * u
+        if c.sm_relay == "bounds":  # the report's: the model's payload at a bound
+            self.signal = c.mass_min if u > 0 else c.mass_max if u < 0 else self.mass_estimate
+        else:  # the relay switches the model's payload by +-rho about the present estimate
+            self.signal = self.mass_estimate - c.sm_switching_amplitude * u
         if dt > 0.0:
             alpha = 1.0 - math.exp(-c.sm_filter_bandwidth * dt)
             # clamp the filter state itself, not only its output: no wind-up past a bound
