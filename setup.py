@@ -55,6 +55,7 @@ setup(
             "mm_planner = mm_control.nodes.planner_node:main",
             "mm_tracking_controller = mm_control.nodes.tracking_node:main",
             "mm_balancing_controller = mm_control.nodes.balancing_node:main",
+            "mm_stack = mm_control.cli:stack_main",
             "mm_arm = mm_control.cli:main",
         ],
     },

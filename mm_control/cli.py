@@ -4,12 +4,14 @@
     mm_arm analyze BAG [--json OUT] [--plots DIR]
     mm_arm compare BAG_A BAG_B [--plots DIR]
     mm_arm repair BAG
+    mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
 time, with a progress line (plant time / end time, real-time factor); then prints the analysis
 summary and writes the bag (OUT_DIR/bag) and the plots (OUT_DIR/plots). ``--realtime`` runs the
-same nodes as separate processes on the wall clock instead.
+same nodes as separate processes on the wall clock instead. ``up`` starts the graph as separate
+processes and keeps it running until Ctrl-C (``mm_control.runs.bringup``).
 
 cli: the top room; it may import every other one, and none imports it.
 """
@@ -229,8 +231,16 @@ def cmd_repair(argv: list[str]) -> int:
     return repair_main(argv)
 
 
+def cmd_up(argv: list[str]) -> int:
+    from mm_control.runs.bringup import main as up_main
+
+    return up_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "up":
+        return cmd_up(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
@@ -244,10 +254,18 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
-    for name in ("analyze", "compare", "repair"):
+    for name in ("analyze", "compare", "repair", "up"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)
     return cmd_run(args)
+
+
+def stack_main(argv: list[str] | None = None) -> int:
+    """The ``mm_stack`` executable (``mm_control.runs.stack``), with the recorder it may run."""
+    from mm_control.bags.recorder_node import RecorderNode
+    from mm_control.runs import stack
+
+    return stack.main(argv, RecorderNode)
 
 
 if __name__ == "__main__":

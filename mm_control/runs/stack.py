@@ -1,0 +1,67 @@
+"""``mm_stack``: the joint's whole stack as separate nodes in one process, on one executor.
+
+    mm_stack [--record DIR] [--no-planner] [--ros-args ...]
+    ros2 run mm_arm mm_stack --ros-args --params-file config/plant.yaml \
+        --params-file config/controllers.yaml -p mode:=realtime
+
+``mm_plant``, ``mm_planner``, ``mm_tracking_controller``, ``mm_balancing_controller`` and,
+with ``--record DIR``, ``mm_recorder`` (writing DIR) are the same Node classes the standalone
+executables run, with their own names, parameters, topics and services, exactly as when run
+alone, composed in one process the way a ROS 2 component container composes nodes: the
+``--ros-args`` apply to the process (a params file's ``mm_plant:`` section goes to the plant,
+``/**:`` to every node; ``-p name:=value`` goes to every node, and the nodes that declare
+``name`` take it -- ``mode`` and ``duration`` only the plant, ``control_period`` the plant and
+both controllers; ``-r __ns:=/joint4`` puts all in a namespace). An override no node of the
+stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all,
+so a 1 kHz tick costs no inter-process wake-ups: in real time the commands of sample k reach
+the plant without a DDS round trip between processes.
+
+The stack ends on SIGINT/SIGTERM, or when the plant reaches its ``duration``; each node's
+published counts are printed, as the standalone nodes do. A configuration error of any node
+names it and exits 2 before anything spins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from mm_control.nodes.balancing_node import BalancingNode
+from mm_control.nodes.planner_node import PlannerNode
+from mm_control.nodes.tracking_node import TrackingNode
+from mm_msgs_py.node_runtime import run_nodes
+from mm_sim.node.plant_node import PlantNode
+
+
+def stack_factories(
+    recorder: Callable[[], Any] | None = None, planner: bool = True
+) -> list[Callable[[], Any]]:
+    """What builds each node of the stack: the recorder first (so it hears everything), then
+    the listeners, the plant last (so none of them misses its first sample)."""
+    factories: list[Callable[[], Any]] = [] if recorder is None else [recorder]
+    if planner:
+        factories.append(PlannerNode)
+    # (in one process the controllers are there: the plant waits for them in real time too)
+    return [*factories, TrackingNode, BalancingNode, lambda: PlantNode(peers_in_process=True)]
+
+
+def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
+    """``mm_stack``'s command line; ``recorder_class`` builds ``mm_recorder`` (the bags room
+    holds it, above this one: the executable's entry point in ``mm_control.cli`` passes it)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index("--ros-args") :] if "--ros-args" in argv else []
+    own = argv[: len(argv) - len(ros_args)]
+    ap = argparse.ArgumentParser(prog="mm_stack", description=__doc__.splitlines()[0])
+    ap.add_argument("--record", metavar="DIR", help="also run mm_recorder, writing the bag DIR")
+    ap.add_argument("--no-planner", action="store_true", help="leave mm_planner out")
+    args = ap.parse_args(own)
+    recorder = None
+    if args.record is not None:
+        from rclpy.parameter import Parameter
+
+        output = [Parameter("output", value=args.record)]
+        recorder = lambda: recorder_class(parameter_overrides=output)  # noqa: E731
+    factories = stack_factories(recorder, planner=not args.no_planner)
+    return run_nodes(factories, ["mm_stack", *ros_args])
