@@ -28,7 +28,7 @@ import contextlib
 import dataclasses
 import difflib
 import weakref
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Collection, Iterator
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import (
@@ -38,10 +38,9 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 
-from mm_msgs_py.validation import ParameterError
+from mm_msgs_py.dotted import flatten, rebuild, spec_at
 
 T = TypeVar("T")
-SCALARS = (bool, int, float, str)
 INT64_MAX = 2**63 - 1  # the upper end of an integer parameter with no other bound
 # ROS's own parameters: an override of one is never "unknown" (rclpy declares some of them,
 # the others only when a publisher or subscription asks for QoS overrides)
@@ -203,25 +202,12 @@ def warn_unknown_overrides(node: Any, also_declared: Collection[str] = ()) -> li
     return unknown
 
 
-def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
-    """{dotted name: value} of every scalar leaf of a dataclass instance."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        name = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value):
-            out.update(flatten(value, name + "."))
-        elif isinstance(value, SCALARS):
-            out[name] = value
-    return out
-
-
 def declare_config(node: Any, default: Any, prefix: str = "", read_only: bool = True) -> None:
     """Declare a parameter per scalar leaf of ``default`` (its values are the defaults), with
     the description and range of its field's spec (``finish_parameters`` applies the range)."""
     for name, value in flatten(default, prefix).items():
         dotted = name[len(prefix) :]
-        spec = _field_spec(default, dotted)
+        spec = spec_at(default, dotted)
         limits = {} if spec is None else {"low": spec.low, "high": spec.high}
         declare(
             node,
@@ -236,44 +222,7 @@ def declare_config(node: Any, default: Any, prefix: str = "", read_only: bool = 
 
 def read_config(node: Any, default: T, prefix: str = "") -> T:
     """``default`` with every leaf replaced by the node's parameter value (validated)."""
-    return _rebuild(lambda name: node.get_parameter(name).value, default, prefix)
-
-
-def config_from_values(default: T, values: dict[str, Any], prefix: str = "") -> T:
-    """``default`` with the leaves named in ``values`` (dotted names, as the parameters of a
-    node that ``declare_config`` set up) replaced and validated, as the node would read them:
-    a parameter file's values checked before any node starts."""
-    defaults = flatten(default, prefix)
-    return _rebuild(lambda name: values.get(name, defaults[name]), default, prefix)
-
-
-def _rebuild(value_of: Callable[[str], Any], config: Any, prefix: str) -> Any:
-    changes: dict[str, Any] = {}
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        name = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value):
-            changes[f.name] = _rebuild(value_of, value, name + ".")
-        elif isinstance(value, SCALARS):
-            changes[f.name] = _coerce(name, value_of(name), value)
-    try:
-        return dataclasses.replace(config, **changes)
-    except ParameterError as err:
-        if not prefix or str(err).startswith("parameters "):  # (named at the innermost level)
-            raise
-        raise ParameterError(f"parameters {prefix}*: {err}") from None
-
-
-def _coerce(name: str, value: Any, default: Any) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ParameterError(f"{name} must be true or false, got {value!r}")
-        return value
-    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(default, str) and not isinstance(value, str):
-        raise ParameterError(f"{name} must be a string, got {value!r}")
-    return value  # numbers: the dataclass checks type and range
+    return rebuild(lambda name: node.get_parameter(name).value, default, prefix)
 
 
 def _field_doc(config: Any, dotted: str) -> str:
@@ -286,16 +235,6 @@ def _field_doc(config: Any, dotted: str) -> str:
         kind = "true or false" if isinstance(getattr(config, head), bool) else "a string"
         return f"{head}: {kind}, checked by {type(config).__name__}"
     return f"{spec.doc} [{spec.unit}], {spec.low}..{spec.high}"
-
-
-def _field_spec(config: Any, dotted: str) -> Any:
-    """The ``Spec`` (unit, range) of the leaf field ``dotted`` of ``config``; None if it has
-    none."""
-    head, _, rest = dotted.partition(".")
-    if rest:
-        return _field_spec(getattr(config, head), rest)
-    f = next(f for f in dataclasses.fields(config) if f.name == head)
-    return f.metadata.get("spec")
 
 
 def refuse_run_time_changes(changes: list[Any]) -> SetParametersResult:

@@ -27,11 +27,12 @@ from mm_control.laws.planner import PlannerLimits  # noqa: E402
 from mm_control.nodes.balancing_node import BalancingNode  # noqa: E402
 from mm_control.nodes.planner_node import PlannerNode  # noqa: E402
 from mm_control.nodes.tracking_node import TrackingNode  # noqa: E402
-from mm_msgs_py.parameters import flatten, is_ros_parameter, unknown_overrides  # noqa: E402
+from mm_msgs_py.dotted import flatten  # noqa: E402
+from mm_msgs_py.parameters import is_ros_parameter, unknown_overrides  # noqa: E402
 from mm_msgs_py.units import Transmission  # noqa: E402
 from mm_msgs_py.validation import spec_of  # noqa: E402
-from mm_sim.model.params import InitialConditions, PlantParams  # noqa: E402
-from mm_sim.model.plant_parameters import PARAMETERS, RUNTIME_SETTABLE  # noqa: E402
+from mm_sim.model.params import InitialConditions, LinkParams, PlantParams  # noqa: E402
+from mm_sim.model.plant_parameters import PARAMETERS, PHYSICS, RUNTIME_SETTABLE  # noqa: E402
 from mm_sim.node.plant_node import PlantNode  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
@@ -76,8 +77,11 @@ def test_the_plant_describes_every_parameter_and_only_payload_and_faults_are_set
 ):
     plant = PlantNode(namespace=namespace)
     d = described(executor, plant)
-    assert sorted(d) == sorted(PARAMETERS)
+    assert sorted(d) == sorted([*PARAMETERS, *PHYSICS])
     for name, descriptor in d.items():
+        if name in PHYSICS:  # every physical parameter: read-only, with its field's range
+            assert descriptor.read_only and bounds(descriptor) is not None, name
+            continue
         assert descriptor.description == PARAMETERS[name][1]
         assert descriptor.read_only == (name not in RUNTIME_SETTABLE), name
         numeric = isinstance(PARAMETERS[name][0], (int, float)) and not isinstance(
@@ -95,6 +99,8 @@ def test_the_plant_describes_every_parameter_and_only_payload_and_faults_are_set
     assert bounds(d["peer_timeout"]) == (0.0, float("inf"))
     assert d["peer_timeout"].additional_constraints == "> 0"
     assert d["mode"].additional_constraints == "one of lockstep, realtime"
+    assert bounds(d["link.spring_stiffness"]) == spec_bounds(LinkParams, "spring_stiffness")
+    assert "spring" in d["link.spring_stiffness"].description
 
 
 def test_the_plant_still_names_its_own_reasons_after_the_descriptors(namespace, executor):

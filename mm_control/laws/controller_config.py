@@ -163,6 +163,11 @@ class ControllerPair:
     model: VoltageModel
 
 
+def nominal_model() -> PlantParams:
+    """The model the controllers believe by default: the report's parameters."""
+    return PlantParams()
+
+
 def build_controllers(
     config: ControllerConfig, model_params: PlantParams | None = None
 ) -> ControllerPair:

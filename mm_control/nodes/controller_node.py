@@ -41,7 +41,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.laws.controller_config import ControllerPair, build_controllers, default_config
+from mm_control.laws.controller_config import (
+    ControllerPair,
+    build_controllers,
+    default_config,
+    nominal_model,
+)
 from mm_control.laws.measurement import (
     Measurement,
     MeasurementProcessor,
@@ -71,6 +76,7 @@ from mm_msgs_py.parameters import (
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
+from mm_sim.model.plant_parameters import unknown_physics
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 # ~/state signals that are the command: 0 V while the supervisor has zeroed it
@@ -90,6 +96,9 @@ class ControllerNode(Node):
         # All read-only at run time; the four below are typed by rclpy (1 is not a float here),
         # their ranges are the ones checked below.
         declare_config(self, default_config())
+        # What the laws believe the arm is: ``model.<dotted physics name>``, the nominal (the
+        # report's) model unless set; a plant with other physics is a model mismatch.
+        declare_config(self, nominal_model(), prefix="model.")
         declare(
             self,
             "control_period",
@@ -131,6 +140,8 @@ class ControllerNode(Node):
             dynamic_typing=False,
         )
         self.config = read_config(self, default_config())
+        unknown_physics(self._parameter_overrides, prefix="model.")
+        self.model_params = read_config(self, nominal_model(), prefix="model.")
         period = self.get_parameter("control_period").value
         if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
             raise ParameterError(f"control_period = {period!r} s is outside [1e-05, 0.1] s")
@@ -150,7 +161,7 @@ class ControllerNode(Node):
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._floor_wall_ns = 0
         self.stale_samples = 0
-        self.pair: ControllerPair = build_controllers(self.config)
+        self.pair: ControllerPair = build_controllers(self.config, self.model_params)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._processor = MeasurementProcessor(self.config.measurement, transmission)
         self._transmission = transmission

@@ -8,6 +8,11 @@
       payload_mass: 0.35
       initial_link_angle_deg: 90        # degrees; or initial_link_angle [rad]
       initial_nut_position: 0.0322      # m; or "balance" = the payload's balance point
+      physics:                          # any physical parameter, by its dotted name
+        link.spring_stiffness: 511.2    #   (the plant's; the controllers keep their model)
+        micro.coulomb_friction: 0.0005
+    controller:                         # controller parameters over the file's
+      model.link.spring_stiffness: 568  #   what the controllers believe (model mismatch)
     events:                             # in time order
       - {t: 1.0, payload: 2.0}                      # pick / place [kg]
       - {t: 3.0, goal_deg: 40, duration: 1.5}      # cubic move, at rest at the end
@@ -43,8 +48,11 @@ from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
 from mm_msgs_py.validation import ParameterError
 from mm_sim.model.faults import Fault, fault_from_mapping
-from mm_sim.model.params import InitialConditions, LinkParams
+from mm_sim.model.params import InitialConditions, LinkParams, PlantParams
 from mm_sim.model.plant_parameters import PARAMETERS as PLANT_PARAMETERS
+from mm_sim.model.plant_parameters import PHYSICS
+
+MODEL_PREFIX = "model."  # the controllers' model: model.<dotted physics name>
 
 
 def config_dir() -> Path:
@@ -127,7 +135,8 @@ def _keys(where: str, mapping: Any, allowed: set[str]) -> dict[str, Any]:
 
 def _plant(raw: Any) -> tuple[InitialConditions, dict[str, Any]]:
     allowed = (set(PLANT_PARAMETERS) - CONTROLLED_PLANT_KEYS) | PLANT_EXTRA_KEYS
-    plant = dict(_keys("plant", raw or {}, allowed))
+    plant = dict(_keys("plant", raw or {}, allowed | {"physics"}))
+    physics = _physics("plant.physics", plant.pop("physics", None) or {}, PlantParams())
     if "initial_link_angle_deg" in plant:
         if "initial_link_angle" in plant:
             raise ScenarioError("plant: give initial_link_angle or initial_link_angle_deg")
@@ -155,7 +164,22 @@ def _plant(raw: Any) -> tuple[InitialConditions, dict[str, Any]]:
         )
     except ValueError as err:
         raise ScenarioError(f"plant: {err}") from None
-    return initial, plant
+    return initial, {**plant, **physics}
+
+
+def _physics(where: str, raw: Any, base: PlantParams) -> dict[str, Any]:
+    """Dotted physics parameters (``link.spring_stiffness: 511.2``), checked by name and by
+    the model's dataclasses (range, consistency: stops that cross are an error)."""
+    from mm_msgs_py.dotted import config_from_values
+
+    values = dict(_keys(where, raw, set(PHYSICS)))
+    for name, value in values.items():
+        _number(f"{where}.{name}", value)
+    try:
+        config_from_values(base, values)
+    except ValueError as err:
+        raise ScenarioError(f"{where}: {err}") from None
+    return values
 
 
 def _goal_points(where: str, event: dict[str, Any], limits: PlannerLimits) -> tuple[ViaPoint, ...]:
@@ -297,12 +321,14 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
 def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
     """Controller parameters (dotted names, as in config/controllers.yaml), checked by name."""
     from mm_control.laws.controller_config import default_config
-    from mm_msgs_py.parameters import flatten
+    from mm_msgs_py.dotted import flatten
 
     known = set(flatten(default_config())) | {
         "control_period",
         "counts_per_turn",
         "max_feedback_age",
+        "state_decimation",
+        *(f"{MODEL_PREFIX}{name}" for name in PHYSICS),
     }
     values = dict(_keys(where, raw or {}, known))
     for name, value in values.items():
@@ -315,7 +341,7 @@ def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) 
     """Build the controller configuration the nodes will read (the file's parameters, then
     the overrides), so a bad value is an error now, not a node that fails to start."""
     from mm_control.laws.controller_config import default_config
-    from mm_msgs_py.parameters import config_from_values
+    from mm_msgs_py.dotted import config_from_values
     from mm_msgs_py.validation import ParameterError
 
     try:
@@ -327,10 +353,12 @@ def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) 
         if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
             values.update(_dotted(section["ros__parameters"]))
     values.update(overrides)
+    model = {k[len(MODEL_PREFIX) :]: v for k, v in values.items() if k.startswith(MODEL_PREFIX)}
     try:
         config_from_values(default_config(), values)
     except (ParameterError, ValueError) as err:
         raise ScenarioError(f"{where} ({config_path.name} and overrides): {err}") from None
+    _physics(f"{where} model", model, PlantParams())
 
 
 def _dotted(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -1,4 +1,5 @@
-"""The plant node's parameters: names, defaults and meanings (``PARAMETERS``), their types
+"""The plant node's parameters: names, defaults and meanings (``PARAMETERS``; every physical
+parameter of the model under its dotted name, ``PHYSICS``), their types
 (``typed_value``: a whole number for a float parameter is fine, another type is an error that
 names the parameter) and the model they build (``plant_config``: ranges from the dataclass
 declarations of ``mm_sim.model.params``). ROS-free, so a scenario file can be checked without
@@ -11,6 +12,7 @@ import math
 import numbers
 from typing import Any
 
+from mm_msgs_py.dotted import config_from_values, flatten, spec_at
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
 from mm_sim.model.params import (
@@ -61,6 +63,59 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 MODE_DEFAULTS: dict[str, dict[str, Any]] = {"wait_for_peers": {"realtime": False}}
 RUNTIME_SETTABLE = {"payload_mass", "inject_fault"}
 
+# Every physical parameter of the model under its dotted name in PlantParams
+# (``link.spring_stiffness``, ``micro.resistance``, ``stops.nut_max``, ...): read at start,
+# checked by the dataclasses (unit, range, consistency), read-only.
+PHYSICS_GROUPS = ("link", "micro", "macro", "transmission", "stops", "amplifier", "sensors")
+PHYSICS: dict[str, Any] = {
+    name: value
+    for name, value in flatten(PlantParams()).items()
+    if name.split(".")[0] in PHYSICS_GROUPS
+}
+# the flat names that came first, for the same fields: they keep working
+ALIASES: dict[str, str] = {
+    "counts_per_turn": "transmission.counts_per_turn",
+    "back_emf_noise_std": "sensors.back_emf_noise_std",
+    "velocity_filter_time_constant": "sensors.velocity_filter_time_constant",
+    "current_noise_std": "sensors.current_noise_std",
+    "overcurrent_trip_current": "amplifier.overcurrent_trip_current",
+}
+
+
+def unknown_physics(names: Any, prefix: str = "") -> None:
+    """A ParameterError naming the first of ``names`` that looks like a physics parameter
+    (``<prefix><group>.<field>``) but is none: a misspelt physical parameter is an error,
+    not a warning, since the run would model another arm than asked for."""
+    groups = tuple(f"{prefix}{group}." for group in PHYSICS_GROUPS)
+    for name in sorted(names):
+        if name.startswith(groups) and name[len(prefix) :] not in PHYSICS:
+            group = name[len(prefix) :].split(".")[0]
+            fields = ", ".join(n.split(".", 1)[1] for n in PHYSICS if n.startswith(group + "."))
+            raise ParameterError(f"{name} is no physical parameter ({group}.*: {fields})")
+
+
+def physics_doc(name: str) -> str:
+    """The meaning, unit and range of dotted physics parameter ``name``."""
+    spec = spec_at(PlantParams(), name)
+    return f"{spec.doc} [{spec.unit}], {spec.low}..{spec.high}"
+
+
+def physics_values(values: dict[str, Any]) -> dict[str, Any]:
+    """The dotted physics values of a plant's parameter values: each dotted name's, or its
+    flat alias's where only that one differs from the default (both set, to different
+    values: an error naming both)."""
+    out = {name: values.get(name, default) for name, default in PHYSICS.items()}
+    for flat, dotted in ALIASES.items():
+        if flat not in values or values[flat] == PARAMETERS[flat][0]:
+            continue
+        if out[dotted] != PHYSICS[dotted] and out[dotted] != values[flat]:
+            raise ParameterError(
+                f"{flat} = {values[flat]!r} and {dotted} = {out[dotted]!r} name one field: "
+                "give one of them"
+            )
+        out[dotted] = values[flat]
+    return out
+
 
 def default_for(name: str, mode: str) -> Any:
     """The default of parameter ``name`` for a plant in ``mode``."""
@@ -101,6 +156,9 @@ CONSTRAINTS: dict[str, str] = {
 def limits_of(name: str) -> tuple[float, float, bool] | None:
     """(low, high, whole number) of the closed range of numeric parameter ``name``; None for
     a string or a flag."""
+    if name in PHYSICS:
+        spec = spec_at(PlantParams(), name)
+        return spec.low, spec.high, spec.integer
     if name in MODEL_FIELDS:
         spec = spec_of(*MODEL_FIELDS[name])
         return spec.low, spec.high, spec.integer
@@ -158,19 +216,18 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
         raise ParameterError(f"seed = {values['seed']!r} must be an integer")
     if values["seed"] < 0:
         raise ParameterError(f"seed = {values['seed']!r} must be an integer >= 0")
-    params = PlantParams(
+    physics = physics_values(values)
+    for name, value in physics.items():  # (a type error names the dotted parameter)
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ParameterError(
+                f"{name} must be a number ({physics_doc(name)}), got {type(value).__name__} "
+                f"{value!r}"
+            )
+    base = PlantParams(
         electrical_model=values["electrical_model"],
         control_period=float(values["control_period"]),
-        transmission=Transmission(counts_per_turn=values["counts_per_turn"]),
-        sensors=SensorParams(
-            back_emf_noise_std=float(values["back_emf_noise_std"]),
-            velocity_filter_time_constant=float(values["velocity_filter_time_constant"]),
-            current_noise_std=float(values["current_noise_std"]),
-        ),
-        amplifier=AmplifierParams(
-            overcurrent_trip_current=float(values["overcurrent_trip_current"])
-        ),
     )
+    params = config_from_values(base, physics)  # (the dataclasses check ranges, consistency)
     try:
         initial = InitialConditions(
             link_angle=float(values["initial_link_angle"]),

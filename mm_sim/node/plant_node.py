@@ -52,12 +52,15 @@ from mm_sim.model.plant import JointPlant
 from mm_sim.model.plant_parameters import (
     CONSTRAINTS,
     PARAMETERS,
+    PHYSICS,
     RUNTIME_SETTABLE,
     default_for,
     limits_of,
+    physics_doc,
     plant_config,
     read_only,
     typed_value,
+    unknown_physics,
 )
 from mm_sim.node.command_log import BadCommandLog
 from mm_sim.node.diagnostics import OK, WARN, faults_status, plant_statuses, timing_status
@@ -70,25 +73,32 @@ DIAGNOSTICS_PERIOD = 0.1  # s of plant time
 class PlantNode(Node):
     """The plant emulator node (see the module docstring)."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, peers_in_process: bool = False, **kwargs: Any) -> None:
+        """``peers_in_process``: the controllers are built in this process too (``mm_stack``),
+        so ``wait_for_peers`` defaults to true in real time as well."""
         super().__init__("mm_plant", **kwargs)
         # (types and ranges are checked here first, not by rclpy: a whole number for a float is
         # fine, a wrong type is named with its range); "mode" first: some defaults depend on it
-        for name in ["mode", *(n for n in PARAMETERS if n != "mode")]:
+        for name in ["mode", *(n for n in PARAMETERS if n != "mode"), *PHYSICS]:
             mode = self.get_parameter("mode").value if name != "mode" else "lockstep"
+            default = PHYSICS[name] if name in PHYSICS else default_for(name, str(mode))
+            if name == "wait_for_peers" and peers_in_process:
+                default = True
             low, high, whole = limits_of(name) or (None, None, None)
             declare(
                 self,
                 name,
-                default_for(name, str(mode)),
-                PARAMETERS[name][1],
+                default,
+                physics_doc(name) if name in PHYSICS else PARAMETERS[name][1],
                 low=low,
                 high=high,
                 integer=whole,
                 read_only=read_only(name),
                 constraints=CONSTRAINTS.get(name, ""),
             )
+        unknown_physics(self._parameter_overrides)  # (rclpy keeps the overrides there)
         values = {name: typed_value(name, self.get_parameter(name).value) for name in PARAMETERS}
+        values.update({name: self.get_parameter(name).value for name in PHYSICS})
         self.params, initial = plant_config(values)
         finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.mode: str = values["mode"]
