@@ -28,6 +28,7 @@ setup(
         "mcap>=1.2",
         "mcap-ros2-support>=0.5",
         "matplotlib>=3.7",
+        "control>=0.10",
     ],
     extras_require={
         # A machine without a system ROS 2 install gets rclpy and the messages as wheels.

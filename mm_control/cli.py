@@ -5,6 +5,7 @@
     mm_arm compare BAG_A BAG_B [--plots DIR]
     mm_arm repair BAG
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
+    mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -237,10 +238,18 @@ def cmd_up(argv: list[str]) -> int:
     return up_main(argv)
 
 
+def cmd_linear(argv: list[str]) -> int:
+    from mm_control.design.command import main as linear_main
+
+    return linear_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "up":
         return cmd_up(argv[1:])
+    if argv and argv[0] == "linear":
+        return cmd_linear(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
@@ -254,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
-    for name in ("analyze", "compare", "repair", "up"):
+    for name in ("analyze", "compare", "repair", "up", "linear"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)
     return cmd_run(args)

@@ -27,14 +27,15 @@ ROOMS: dict[str, int] = {
     "mm_sim.node": 3,  # nodes
     "mm_control.nodes": 3,
     "mm_control.runs": 4,  # runs
-    "mm_control.bags": 5,  # bags
-    "mm_control.analysis": 6,  # analysis
-    "mm_control.cli": 7,  # cli
+    "mm_control.design": 5,  # design (linear analysis)
+    "mm_control.bags": 6,  # bags
+    "mm_control.analysis": 7,  # analysis
+    "mm_control.cli": 8,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,
     "mm_control": -1,
 }
-ROS_FREE = ("mm_sim.model", "mm_control.laws", "mm_control.analysis")
+ROS_FREE = ("mm_sim.model", "mm_control.laws", "mm_control.analysis", "mm_control.design")
 ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajectory_msgs")
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
 ROS_FREE_MODULES = (

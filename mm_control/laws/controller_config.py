@@ -39,6 +39,10 @@ at up to 0.3 m/s (22 V of back-EMF at that speed: the macro command peaks at 22.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
 
 from mm_control.laws.balancing import BalanceReferenceConfig, BalancingConfig, BalancingController
 from mm_control.laws.estimators import EstimatorConfig, make_estimator
@@ -161,6 +165,27 @@ class ControllerPair:
     macro: BalancingController | LinearMacroController
     config: ControllerConfig
     model: VoltageModel
+
+
+def controller_file_values(path: str | Path) -> dict[str, Any]:
+    """The dotted parameter values of a controller parameter file (``config/controllers.yaml``
+    style: sections with ``ros__parameters``, nested YAML), without ROS; later sections win."""
+    raw = yaml.safe_load(Path(path).read_text()) or {}
+    values: dict[str, Any] = {}
+    for section in raw.values() if isinstance(raw, dict) else ():
+        if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
+            values.update(_dotted(section["ros__parameters"]))
+    return values
+
+
+def _dotted(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def nominal_model() -> PlantParams:

@@ -340,18 +340,14 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
 def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) -> None:
     """Build the controller configuration the nodes will read (the file's parameters, then
     the overrides), so a bad value is an error now, not a node that fails to start."""
-    from mm_control.laws.controller_config import default_config
+    from mm_control.laws.controller_config import controller_file_values, default_config
     from mm_msgs_py.dotted import config_from_values
     from mm_msgs_py.validation import ParameterError
 
     try:
-        raw = yaml.safe_load(config_path.read_text()) or {}
+        values = controller_file_values(config_path)
     except (OSError, yaml.YAMLError) as err:
         raise ScenarioError(f"{where}: controller_config {str(config_path)!r}: {err}") from None
-    values: dict[str, Any] = {}
-    for section in raw.values() if isinstance(raw, dict) else ():
-        if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
-            values.update(_dotted(section["ros__parameters"]))
     values.update(overrides)
     model = {k[len(MODEL_PREFIX) :]: v for k, v in values.items() if k.startswith(MODEL_PREFIX)}
     try:
@@ -359,16 +355,6 @@ def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) 
     except (ParameterError, ValueError) as err:
         raise ScenarioError(f"{where} ({config_path.name} and overrides): {err}") from None
     _physics(f"{where} model", model, PlantParams())
-
-
-def _dotted(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_dotted(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def _check_plans(

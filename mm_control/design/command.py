@@ -1,0 +1,207 @@
+"""``mm_arm linear``: the linear analysis of one operating point, as a table, JSON and figures.
+
+    mm_arm linear [--model simplified|full] [--electrical inductive|quasi_static|both]
+                  [--mass KG] [--angle DEG] [--nut M|balance] [--controller FILE ...]
+                  [--plots DIR] [--json OUT]
+    mm_arm linear --figures report [-o DIR]
+
+Defaults: the full model, both electrical models, 1 kg, 60 deg, the balance point, both shipped
+controller files (config/controllers.yaml, config/report_chapter5.yaml). The table: the
+equilibrium and its eigenvalues (nut held and free), section 2-5's three sets of equilibria,
+chapter 3 at (m, phi) on the simplified model (section 3-2's PD against the design claim, the
+root locus and the pole map, the three schemes with the gains of sections 3-3/3-5 and tables
+3-3/3-4: poles, damping, step, margins, Nyquist count), and the feedback-linearization loop of
+each controller file (error dynamics; continuous, lockstep and real-time poles and margins; a
+payload mismatch). A point outside the ranges, or a nut position without an equilibrium at
+the angle, exits with code 2 and a message naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from mm_control.design import chapter3
+from mm_control.design.feedback_linearization_loop import (
+    analyse,
+    load_controller_config,
+    mismatch_cases,
+)
+from mm_control.design.linearization import (
+    DEG,
+    ELECTRICAL_MODELS,
+    MODELS,
+    Equilibrium,
+    OperatingPointError,
+    equilibrium,
+)
+from mm_control.design.summary import (
+    chapter3_section,
+    equilibrium_section,
+    fl_section,
+    json_value,
+    section_2_5,
+)
+from mm_msgs_py.validation import ParameterError
+
+SHIPPED_CONTROLLERS = ("controllers.yaml", "report_chapter5.yaml")
+
+
+def config_dir() -> Path:
+    """The package's config/ folder: the source tree's, else the installed share/mm_arm."""
+    source = Path(__file__).resolve().parents[2] / "config"
+    installed = Path(sys.prefix) / "share" / "mm_arm" / "config"
+    return source if source.is_dir() or not installed.is_dir() else installed
+
+
+# --- main ----------------------------------------------------------------------------------
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="mm_arm linear",
+        description="Linear analysis of the joint: equilibria, chapter 3, the FL loop.",
+    )
+    ap.add_argument(
+        "--model", choices=MODELS, default="full", help="model of the equilibrium (default full)"
+    )
+    ap.add_argument(
+        "--electrical",
+        choices=(*ELECTRICAL_MODELS, "both"),
+        default="both",
+        help="electrical model(s) of the full model (default both)",
+    )
+    ap.add_argument("--mass", type=float, default=1.0, metavar="KG", help="payload m (0.35..2 kg)")
+    ap.add_argument(
+        "--angle", type=float, default=60.0, metavar="DEG", help="link angle (30..150 deg; 0, 180)"
+    )
+    ap.add_argument(
+        "--nut",
+        default="balance",
+        metavar="M|balance",
+        help="nut position [m] (default: a* = m g l/(k r))",
+    )
+    ap.add_argument(
+        "--controller",
+        action="append",
+        metavar="FILE",
+        help="controller parameter file (repeatable; default: both shipped)",
+    )
+    ap.add_argument(
+        "--plots", metavar="DIR", help="write the figures of this operating point into DIR"
+    )
+    ap.add_argument("--json", metavar="OUT", help="write every number as JSON ('-': stdout)")
+    ap.add_argument(
+        "--figures", choices=("report",), help="write the report's chapter-3 figures instead"
+    )
+    ap.add_argument(
+        "-o", "--output", metavar="DIR", default="linear_figures", help="folder for --figures"
+    )
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.figures:
+        from mm_control.design.figures import write_report_figures
+
+        paths = write_report_figures(args.output)
+        print("\n".join(str(p) for p in paths))
+        print(f"{len(paths)} figures written to {args.output}")
+        return 0
+    try:
+        return _run(args)
+    except (OperatingPointError, ParameterError, FileNotFoundError, ValueError) as err:
+        print(f"mm_arm linear: {err}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.nut == "balance":
+        nut = None
+    else:
+        try:
+            nut = float(args.nut)
+        except ValueError:
+            raise ValueError(
+                f"--nut {args.nut!r} is neither a position in m nor 'balance'"
+            ) from None
+    electrical = list(ELECTRICAL_MODELS) if args.electrical == "both" else [args.electrical]
+    models = [args.model]
+    phi = args.angle * DEG
+    eq = equilibrium(args.mass, phi, nut)
+    files = (
+        [Path(f) for f in args.controller]
+        if args.controller
+        else [config_dir() / f for f in SHIPPED_CONTROLLERS]
+    )
+    for f in files:
+        if not f.is_file():
+            raise FileNotFoundError(f"controller file {str(f)!r} not found")
+    out: list[str] = [
+        f"mm_arm linear: {eq.op.describe()} ({args.model} model; {', '.join(electrical)})"
+    ]
+    data: dict[str, Any] = {
+        "operating_point": {
+            "mass": eq.op.mass,
+            "phi_deg": eq.op.phi_deg,
+            "a": eq.op.a,
+            "balance_point": eq.balance_point,
+            "kind": eq.kind,
+        }
+    }
+    text, data["equilibrium"] = equilibrium_section(eq, models, electrical)
+    out.append(text)
+    ref_phi = phi if eq.kind == "balance" else chapter3.DESIGN_ANGLE
+    text, data["section_2_5"], results = section_2_5(
+        eq.op.mass, ref_phi, ["simplified", "full"], electrical
+    )
+    out.append(text)
+    if eq.kind == "balance":
+        text, data["chapter3"] = chapter3_section(eq.op.mass, phi)
+        out.append(text)
+        data["feedback_linearization"] = []
+        for f in files:
+            text, d = fl_section(f, eq.op.mass, phi, electrical)
+            out.append(text)
+            data["feedback_linearization"].append(d)
+    else:
+        out.append(
+            "(chapter 3 and the feedback-linearization loop are designed at the balance "
+            f"point; at {eq.op.phi_deg:g} deg the macro actuator cannot move the link: "
+            "not analysed)"
+        )
+    print("\n\n".join(out))
+    if args.plots:
+        _plots(Path(args.plots), eq, results, files, electrical)
+    if args.json:
+        text = json.dumps(json_value(data), indent=1)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(text + "\n")
+            print(f"\nnumbers written to {args.json}")
+    return 0
+
+
+def _plots(
+    out: Path, eq: Equilibrium, results, files: Sequence[Path], electrical: Sequence[str]
+) -> None:
+    from mm_control.design import figures
+
+    paths = [figures.save(figures.equilibria_figure(results), out / "equilibria.png")]
+    if eq.kind == "balance":
+        paths.append(figures.save(figures.figure_3_2(eq.op), out / "root_locus.png"))
+        for f in files:
+            config, period = load_controller_config(f)
+            if config.law != "feedback_linearization":
+                continue
+            an = analyse(config, period, eq.op.mass, eq.op.phi, electrical[0], f.name)
+            mm = mismatch_cases(config, period, eq.op.phi, electrical=electrical[0])
+            paths.append(
+                figures.save(figures.fl_loop_figure(an, mm), out / f"fl_loop_{f.stem}.png")
+            )
+    print(f"\n{len(paths)} figures written to {out}")
