@@ -2,14 +2,20 @@
 
     python bench/bench_plant.py [--sim-seconds 5] [--node-seconds 3]
 
+    python bench/bench_plant.py --model-only      # part 1 only (no ROS)
+
 Prints, in one run:
-  1. the ROS-free model (JointPlant.step: integrator + amplifiers + sensors) in simulated
-     seconds per wall second, for both electrical models, next to its accuracy against a
-     Radau (rtol 1e-10) reference of the same equations and inputs;
+  1. the ROS-free model (JointPlant.step: integrator + amplifiers + sensors + rating books) in
+     wall microseconds per 1 ms period and simulated seconds per wall second, for both
+     electrical models, with PASS/MISS against the 150x target; next to it a baseline measured
+     in the same run, in interleaved slices (a fixed pure-Python workload and a small numpy
+     call), so a slow figure can be told apart from a loaded machine (the ratio step/baseline
+     moves little with load; the absolute figures do); then the accuracy against a Radau
+     (rtol 1e-10) reference of the same equations and inputs;
   2. the lockstep plant node with a trivial in-process answering node (one executor);
   3. the floor rclpy itself sets: a bare in-process ping-pong of one JointState and two
      Float64 per tick with no physics, on the same kind of executor;
-and the ratios against the targets (model >= 100x real time; node <= 2x the floor per tick).
+and the ratios against the targets (model >= 150x real time; node <= 2x the floor per tick).
 """
 
 from __future__ import annotations
@@ -42,15 +48,51 @@ def profile(k: int) -> tuple[float, float]:
     )
 
 
-def model_speed(model: str, sim_seconds: float) -> float:
+MODEL_TARGET = 150.0  # x real time, per electrical model
+SLICE = 100  # periods per timed slice (0.1 s simulated)
+
+
+def _baseline_work(x: float) -> float:
+    """The pure-Python baseline: four Euler steps of a pendulum (a loop, math.sin, float ops:
+    the interpreter work the plant step is made of, without the plant)."""
+    v = 0.0
+    for _ in range(4):
+        a = -9.81 * math.sin(x) - 0.1 * v
+        x, v = x + 1e-3 * v, v + 1e-3 * a
+    return x
+
+
+def model_speed(model: str, sim_seconds: float) -> dict[str, float]:
+    """Seconds per period of JointPlant.step (+ reading the sample), and of the baselines.
+
+    The run is timed in slices of SLICE periods, each after a slice of each baseline, so all
+    three see the same machine; the best slice is the figure (the least disturbed by other
+    load), the mean over the whole run is reported beside it."""
     plant = JointPlant(PlantParams(electrical_model=model), InitialConditions(), seed=1)
     n = round(sim_seconds / plant.period)
     inputs = [profile(k) for k in range(n)]
-    start = time.perf_counter()
-    for v_m, v_M in inputs:
-        plant.step(v_m, v_M)
-        plant.feedback  # noqa: B018 - what the node reads each period
-    return sim_seconds / (time.perf_counter() - start)
+    small = np.arange(6.0)
+    clock = time.perf_counter
+    best = best_py = best_np = math.inf
+    total = 0.0
+    for i in range(0, n, SLICE):
+        start = clock()
+        for _ in range(SLICE):
+            _baseline_work(0.3)
+        best_py = min(best_py, (clock() - start) / SLICE)
+        start = clock()
+        for _ in range(SLICE):
+            small.dot(small)
+        best_np = min(best_np, (clock() - start) / SLICE)
+        chunk = inputs[i : i + SLICE]
+        start = clock()
+        for v_m, v_M in chunk:
+            plant.step(v_m, v_M)
+            plant.feedback  # noqa: B018 - what the node reads each period
+        wall = clock() - start
+        total += wall
+        best = min(best, wall / len(chunk))
+    return {"step": best, "mean": total / n, "python": best_py, "numpy": best_np}
 
 
 def model_accuracy(model: str, periods: int) -> tuple[float, float]:
@@ -190,17 +232,34 @@ def main() -> int:
     ap.add_argument("--sim-seconds", type=float, default=5.0)
     ap.add_argument("--node-seconds", type=float, default=3.0)
     ap.add_argument("--accuracy-periods", type=int, default=300)
+    ap.add_argument("--model-only", action="store_true", help="skip the ROS node benchmarks")
     args = ap.parse_args()
 
-    print("== model (JointPlant.step, ROS-free) ==")
+    print("== model (JointPlant.step, ROS-free, 1 ms period) ==")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    period = PlantParams().control_period
     for model in ("inductive", "quasi_static"):
-        rtf = model_speed(model, args.sim_seconds)
+        t = model_speed(model, args.sim_seconds)
+        rtf, ok = period / t["step"], period / t["step"] >= MODEL_TARGET
+        print(
+            f"{model:13s} {t['step'] * 1e6:6.2f} us/period = {rtf:6.1f} x real time "
+            f"(whole-run mean {t['mean'] * 1e6:6.2f} us)  "
+            f"{'PASS' if ok else 'MISS'} (target >= {MODEL_TARGET:g}x: "
+            f"<= {period / MODEL_TARGET * 1e6:.2f} us)"
+        )
+        print(
+            f"{'':13s} baseline: pure-Python pendulum {t['python'] * 1e6:5.2f} us, numpy dot "
+            f"{t['numpy'] * 1e6:5.2f} us;  step = {t['step'] / t['python']:5.2f} pendulums "
+            f"= {t['step'] / t['numpy']:5.1f} numpy dots"
+        )
+    for model in ("inductive", "quasi_static"):
         e_phi, e_a = model_accuracy(model, args.accuracy_periods)
         print(
-            f"{model:13s} {rtf:8.1f} x real time ({1e6 * 1e-3 / rtf:6.2f} us/period)  "
-            f"target >= 100x: {'ok' if rtf >= 100 else 'MISS'};  accuracy vs Radau over "
-            f"{args.accuracy_periods} periods: |phi| {e_phi:.1e} rad, |a| {e_a:.1e} m"
+            f"{model:13s} accuracy vs Radau over {args.accuracy_periods} periods: "
+            f"|phi| {e_phi:.1e} rad, |a| {e_a:.1e} m"
         )
+    if args.model_only:
+        return 0
 
     import rclpy
 

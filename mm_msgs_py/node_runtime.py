@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -56,6 +57,8 @@ def cheapest_executor() -> Any:
     SingleThreadedExecutor: 78 against 514 us for a 3-message tick on the dev machine), or the
     SingleThreadedExecutor where this rclpy has no EventsExecutor."""
     try:
+        if os.environ.get("MM_ARM_EXECUTOR") == "single":  # (to compare the two)
+            raise ImportError
         from rclpy.experimental import EventsExecutor
     except ImportError:
         from rclpy.executors import SingleThreadedExecutor

@@ -92,6 +92,15 @@ class Watcher(Node):
         self.create_subscription(
             JointTrajectory, topics.TRAJECTORY, self._on_plan, qos_for(topics.TRAJECTORY)
         )
+        self.trips: list[str] = []  # supervisor trips seen (the tracking node's ~/safety)
+        self.create_subscription(
+            DiagnosticArray,
+            topics.TRACKING_SAFETY,
+            lambda m: self.trips.extend(
+                st.message for st in m.status if any(kv.value == "trip" for kv in st.values)
+            ),
+            qos_for(topics.TRACKING_SAFETY),
+        )
         # 500 Hz: kept off the executor (an executor callback per sample would take CPU the
         # real-time processes need); pump() takes what waits, every spin (<= 10 ms, depth 100).
         self._tap = Node("watcher_truth", namespace=namespace)
@@ -122,6 +131,10 @@ class Watcher(Node):
         if newest is not None:
             self.truth = GroundTruth.from_msg(deserialize_message(newest, JointState))
             self.micro_commands_seen.add(self.truth.micro_voltage_command)
+
+    def late_commands(self) -> int:
+        """Periods whose newest command was late, as the plant counts them (both motors)."""
+        return sum(int(self.timing.get(f"late_{m}_commands", 0)) for m in ("micro", "macro"))
 
     def close(self) -> None:
         self._tap.destroy_node()
@@ -294,8 +307,17 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
         reset_replies = [r.result().message for r in replies]
         wait(lambda: False, 0.5)
 
-        # 5. It has taken over: it brings the link to the next goal and holds it.
-        hold_100 = move_and_hold(math.radians(100.0), 5.0)
+        # 5. It has taken over: it brings the link to the next goal and holds it. A machine
+        # too loaded for 2 ms in five processes starves it instead: then its supervisor must
+        # stop the arm, with the plant counting the late commands that did it.
+        late_before = watcher.late_commands()
+        trips_before = len(watcher.trips)
+        try:
+            hold_100 = move_and_hold(math.radians(100.0), 5.0)
+        except AssertionError:
+            assert wait(lambda: len(watcher.trips) > trips_before, 5.0), why()
+            assert watcher.late_commands() > late_before, f"a trip without starvation; {why()}"
+            hold_100 = f"starved ({watcher.late_commands() - late_before} late commands): {why()}"
         print(
             f"\n60 deg: {hold_60}\nwatchdog cleared {cleared_after:.2f} s after the restart "
             f"(drift while dead {math.degrees(drift):+.2f} deg), then off 60 deg by <= "

@@ -87,16 +87,16 @@ class HBridge:
 
     def end_period(self, current: float, limited: bool) -> None:
         """Book one period that ended with ``current`` [A]; update the budget and the limit."""
-        s = self.status
-        if abs(current) > self._trip_current:
-            self.trip(f"over-current {abs(current):.3g} A > {self._trip_current:g} A")
-        if not limited and abs(current) <= self._quiet_current and s.surge_budget >= self._full:
+        s, magnitude = self.status, abs(current)
+        if magnitude > self._trip_current:
+            self.trip(f"over-current {magnitude:.3g} A > {self._trip_current:g} A")
+        if not limited and magnitude <= self._quiet_current and s.surge_budget >= self._full:
             s.time_above_continuous = 0.0  # the common case: nothing else changes
             return
         p, h = self.params, self.period
         if limited:
             s.current_limited_periods += 1
-        if abs(current) > p.continuous_current * (1.0 + AT_LIMIT_RTOL):
+        if magnitude > self._quiet_current:  # above the continuous current (with the slack)
             s.surge_budget = max(0.0, s.surge_budget - h)
             s.time_above_continuous += h
             s.longest_run_above_continuous = max(

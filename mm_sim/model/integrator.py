@@ -22,9 +22,11 @@ time-differencing scheme ETD2RK (Cox & Matthews 2002):
 The linear part is exact for any stiffness, so one step per control period is enough. A is
 block-upper-triangular in (micro, macro) with the only coupling sigma_n in one entry, so every
 matrix function of it is affine in sigma_n: each is precomputed once at sigma = 0 and 1 (per
-payload mass, step size and contact mode) and the step costs two small mat-vecs. When a step
-starts or ends a contact, it is redone in ``SUBSTEPS`` substeps so the contact begins within
-T / SUBSTEPS of the true instant.
+payload mass, step size and contact mode). Block-triangular, A also leaves most entries of
+those matrices zero; the step is written out in scalar arithmetic on the rest (about 60
+products, see ``_scalar_rows``), which in Python is several times cheaper than numpy mat-vecs
+on vectors this small. When a step starts or ends a contact, it is redone in ``SUBSTEPS``
+substeps so the contact begins within T / SUBSTEPS of the true instant.
 """
 
 from __future__ import annotations
@@ -51,9 +53,15 @@ N_INPUTS = 4  # V_m, V_M, c_W (micro acceleration), c_O (macro acceleration)
 
 
 class _StepMatrices:
-    """e^{AT}, T phi_1(AT) B and T phi_2(AT) B for one (mass, T, contact mode), sigma-affine."""
+    """e^{AT}, T phi_1(AT) B and T phi_2(AT) B for one (mass, T, contact mode), sigma-affine.
 
-    __slots__ = ("corr", "n", "pred", "sens")
+    ``pred``, ``corr`` and ``sens`` are the dense matrices (the specification); ``micro`` and
+    ``macro`` the same numbers regrouped for the scalar step, which skips the structural zeros:
+    A is block-triangular, so the macro rows do not depend on sigma nor on the micro motor,
+    and the micro rows see the macro motor only through the sigma term.
+    """
+
+    __slots__ = ("corr", "macro", "micro", "n", "pred", "sens")
 
     def __init__(self, A0: np.ndarray, A1: np.ndarray, Bm: np.ndarray, h: float) -> None:
         n = A0.shape[0]
@@ -71,11 +79,54 @@ class _StepMatrices:
         phi2 = n + N_INPUTS
         # corrector columns T phi_2(AT) e_W and e_O, as (w0, w1, o0, o1) lists over the rows
         self.corr = tuple(F[:, phi2 + j].tolist() for j in (2, 3) for F in (F0, F1))
-        # d x_{n+1} / d V for the current limiter: (micro column, macro column), sigma-affine
+        # d x_{n+1} / d V for the current limiter: (micro column, macro column), sigma-affine;
+        # Python floats, as everything the scalar step sees (a numpy scalar would spread
+        # through the state and make every later step slower)
         self.sens = (
-            [(F0[i, n], F1[i, n]) for i in range(n)],
-            [(F0[i, n + 1], F1[i, n + 1]) for i in range(n)],
+            [(float(F0[i, n]), float(F1[i, n])) for i in range(n)],
+            [(float(F0[i, n + 1]), float(F1[i, n + 1])) for i in range(n)],
         )
+        self.micro, self.macro = _scalar_rows(F0, F1, n)
+
+
+def _scalar_rows(F0: np.ndarray, F1: np.ndarray, n: int) -> tuple[tuple, tuple]:
+    """The step's coefficients per motor row, for ``ExponentialIntegrator._etd2``.
+
+    Each motor's inputs are u = (angle, rate, current, V, c), c = c_W for the micro motor and
+    c_O for the macro one. Per micro row (beta, beta', I_m): 5 sigma^0 coefficients on u_micro,
+    5 sigma^1 coefficients on u_macro, then the corrector's phi_2 entries on r_W (sigma^0) and
+    on r_O (sigma^1). Per macro row (theta, theta', I_M): 5 coefficients on u_macro and the
+    phi_2 entry on r_O. The quasi-static model has no current state: its current columns and
+    rows are zeros. Raises if an entry left out is not zero (A lost its block structure).
+    """
+    r_w, r_o = n + N_INPUTS + 2, n + N_INPUTS + 3
+    if n == 6:
+        micro_x, macro_x = (BETA, BETA_RATE, MICRO_CURRENT), (THETA, THETA_RATE, MACRO_CURRENT)
+    else:
+        micro_x, macro_x = (BETA, BETA_RATE, None), (THETA, THETA_RATE, None)
+    u_micro, u_macro = (*micro_x, n, n + 2), (*macro_x, n + 1, n + 3)
+    rest = [F0[:, : r_o + 1].copy(), F1[:, : r_o + 1].copy()]  # what the rows do not take
+    rest[0][:, n + N_INPUTS : r_w] = rest[1][:, n + N_INPUTS : r_w] = 0.0  # phi_2 of V: unused
+
+    def take(F: int, row: int | None, columns: tuple) -> list[float]:
+        out = []
+        for c in columns:
+            if row is None or c is None:
+                out.append(0.0)
+            else:
+                out.append(float(rest[F][row, c]))
+                rest[F][row, c] = 0.0
+        return out
+
+    micro = tuple(
+        (*take(0, r, u_micro), *take(1, r, u_macro), *take(0, r, (r_w,)), *take(1, r, (r_o,)))
+        for r in micro_x
+    )
+    macro = tuple((*take(0, r, u_macro), *take(0, r, (r_o,))) for r in macro_x)
+    left = max(np.abs(rest[0]).max(), np.abs(rest[1]).max())
+    if left > 1e-14 * max(np.abs(F0).max(), 1.0):
+        raise RuntimeError(f"step matrices not block-triangular: {left:g} left out")
+    return micro, macro
 
 
 class ExponentialIntegrator:
@@ -89,6 +140,9 @@ class ExponentialIntegrator:
         self._kG = tr.macro_gear_ratio
         self._lead = tr.screw_lead
         self._krn = lk.spring_stiffness * lk.spring_radius * self._lead / self._kG
+        self._inductive = params.inductive
+        st = params.stops
+        self._travel = (st.link_min, st.link_max, st.nut_min, st.nut_max)
         self._cache: dict[tuple[float, int, int], _StepMatrices] = {}
         self._last_end: list[float] | None = None
         self.last_modes: tuple[int, int] = (0, 0)  # contact modes of the last step's end
@@ -114,8 +168,15 @@ class ExponentialIntegrator:
             m: st.nut_stiffness * stop * self._lead / (self._kG * JM)
             for m, stop in ((-1, st.nut_min), (1, st.nut_max))
         }
+        # (k_g, c_W / sigma, d r_W / d theta, c_O / cos phi): one attribute load in ``_etd2``
+        self._constants = (
+            kg,
+            self._gravity_accel,
+            self._spring_on_link_accel,
+            self._spring_accel,
+        )
         self._cache.clear()
-        self._last_key: tuple[float, bool, bool] | None = None
+        self._last_key: tuple[float, tuple[int, int]] | None = None
         self._last_mats: _StepMatrices | None = None
 
     def _linear_model(self, link_contact: bool, nut_contact: bool):
@@ -163,13 +224,11 @@ class ExponentialIntegrator:
 
     def _matrices(self, h: float, link_mode: int, nut_mode: int) -> _StepMatrices:
         key = (h, link_mode != 0, nut_mode != 0)
-        if key == self._last_key:
-            return self._last_mats
         mats = self._cache.get(key)
         if mats is None:
             mats = _StepMatrices(*self._linear_model(key[1], key[2]), h)
             self._cache[key] = mats
-        self._last_key, self._last_mats = key, mats
+        self._last_key, self._last_mats = (h, (link_mode, nut_mode)), mats
         return mats
 
     # --- contact modes -------------------------------------------------------------------------
@@ -188,7 +247,13 @@ class ExponentialIntegrator:
         # the modes of the state this step starts from are usually those of the last step's end
         modes = self.last_modes if x is self._last_end else self.contact_modes(x)
         x_new = self._etd2(x, v_micro, v_macro, h, modes)
-        end_modes = self.contact_modes(x_new)
+        link_min, link_max, nut_min, nut_max = self._travel  # contact_modes, the usual case:
+        if link_min <= x_new[BETA] / self._kg <= link_max and (
+            nut_min <= self._lead * x_new[THETA] / self._kG <= nut_max
+        ):
+            end_modes = (0, 0)
+        else:
+            end_modes = self.contact_modes(x_new)
         if end_modes != modes:
             hs = h / SUBSTEPS
             x_new = x
@@ -201,28 +266,51 @@ class ExponentialIntegrator:
     def _etd2(
         self, x: list[float], v_m: float, v_M: float, h: float, modes: tuple[int, int]
     ) -> list[float]:
-        mats = self._matrices(h, *modes)
-        s_phi = x[BETA] / self._kg
+        """One ETD2RK step in scalar arithmetic on the rows of ``_scalar_rows`` (the same sums
+        as the dense pred / corr mat-vecs without their structural zeros: a numpy mat-vec on
+        vectors this small costs more in call overhead than these few dozen products)."""
+        mats = self._last_mats if (h, modes) == self._last_key else self._matrices(h, *modes)
+        if self._inductive:
+            b, bd, t, td, im, iM = x
+        else:
+            b, bd, t, td = x
+            im = iM = 0.0
+        kg, gravity, spring_on_link, spring = self._constants
+        s_phi = b / kg
         s, c = math.sin(s_phi), math.cos(s_phi)
-        c_w = s * self._gravity_accel
-        c_o = c * self._spring_accel
+        c_w = s * gravity
+        c_o = c * spring
         if modes[0]:
             c_w += self._link_stop_accel[modes[0]]
         if modes[1]:
             c_o += self._nut_stop_accel[modes[1]]
-        y = (mats.pred @ np.array((*x, v_m, v_M, c_w, c_o))).tolist()
-        n = self.n
-        xp = [y[i] + s * y[i + n] for i in range(n)]
+        # predictor x_p = e^{AT} x_n + T phi_1(AT) B u_n, row by row (layout: _scalar_rows)
+        (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, bw, bo), rbd, rim = mats.micro
+        (t0, t1, t2, t3, t4, to), (d0, d1, d2, d3, d4, do), riM = mats.macro
+        xb = b0 * b + b1 * bd + b2 * im + b3 * v_m + b4 * c_w
+        xb += s * (b5 * t + b6 * td + b7 * iM + b8 * v_M + b9 * c_o)
+        xt = t0 * t + t1 * td + t2 * iM + t3 * v_M + t4 * c_o
+        xtd = d0 * t + d1 * td + d2 * iM + d3 * v_M + d4 * c_o
         # residual accelerations at the predicted end point (zero at the start point)
-        phi_p = xp[BETA] / self._kg
-        r_w = (self._gravity_accel - self._spring_on_link_accel * xp[THETA]) * (
-            math.sin(phi_p) - s
-        )
-        r_o = self._spring_accel * (math.cos(phi_p) - c)
-        return [
-            xi + (w0 + s * w1) * r_w + (o0 + s * o1) * r_o
-            for xi, w0, w1, o0, o1 in zip(xp, *mats.corr, strict=True)
-        ]
+        phi_p = xb / kg
+        r_w = (gravity - spring_on_link * xt) * (math.sin(phi_p) - s)
+        r_o = spring * (math.cos(phi_p) - c)
+        s_r_o = s * r_o
+        # corrector x_{n+1} = x_p + T phi_2(AT) [r_W, r_O]
+        xb += bw * r_w + bo * s_r_o
+        xt += to * r_o
+        xtd += do * r_o
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, bw, bo = rbd
+        xbd = b0 * b + b1 * bd + b2 * im + b3 * v_m + b4 * c_w + bw * r_w + bo * s_r_o
+        xbd += s * (b5 * t + b6 * td + b7 * iM + b8 * v_M + b9 * c_o)
+        if not self._inductive:
+            return [xb, xbd, xt, xtd]
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, bw, bo = rim
+        xim = b0 * b + b1 * bd + b2 * im + b3 * v_m + b4 * c_w + bw * r_w + bo * s_r_o
+        xim += s * (b5 * t + b6 * td + b7 * iM + b8 * v_M + b9 * c_o)
+        t0, t1, t2, t3, t4, to = riM
+        xiM = t0 * t + t1 * td + t2 * iM + t3 * v_M + t4 * c_o + to * r_o
+        return [xb, xbd, xt, xtd, xim, xiM]
 
     def voltage_sensitivity(self, x: list[float], h: float, row: int, motor: int) -> float:
         """d x(t + h)[row] / d V_motor (0 = micro, 1 = macro) of a step from x, linear part."""

@@ -25,10 +25,11 @@ from mm_sim.model.amplifier import HBridge
 from mm_sim.model.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
 from mm_sim.model.integrator import ExponentialIntegrator
 from mm_sim.model.params import InitialConditions, PlantParams
-from mm_sim.model.sensors import GaussianStream, MotorSensors
+from mm_sim.model.sensors import JointSensors
 
 LIMIT_ITERATIONS = 4
 LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
+_OVER_LIMIT = 1.0 + LIMIT_RTOL
 
 
 @dataclass
@@ -102,10 +103,7 @@ class JointPlant:
         if params.inductive:
             x += [0.0, 0.0]
         self._x = x
-        rng = GaussianStream(seed)
-        cpt = tr.counts_per_turn
-        self._micro_sensors = MotorSensors(params.micro, params.sensors, cpt, self.period, rng)
-        self._macro_sensors = MotorSensors(params.macro, params.sensors, cpt, self.period, rng)
+        self._sensors = JointSensors(params, seed)
         self.micro_amplifier = HBridge(params.amplifier, self.period)
         self.macro_amplifier = HBridge(params.amplifier, self.period)
         self.status = PlantStatus(
@@ -113,6 +111,7 @@ class JointPlant:
             macro=RatingMonitor(params.macro.rated_speed, params.macro.rated_torque),
         )
         self._locked: list[float | None] = [None, None]  # stuck rotors: the angle they hold
+        self._any_locked = False
         self._applied = (0.0, 0.0)
         self._commanded = (0.0, 0.0)
         self._inductive = params.inductive
@@ -122,7 +121,11 @@ class JointPlant:
             params.macro.back_emf_constant,
             params.macro.resistance,
         )
-        self._sample(*self._currents(self._x, 0.0, 0.0))
+        self._torque_constants = (params.micro.torque_constant, params.macro.torque_constant)
+        self._in_contact = False  # the contact flags in ``status`` are not both False
+        self._feedback = self._sensors.sample(
+            0, x[BETA], x[THETA], 0.0, 0.0, *self._currents(x, 0.0, 0.0)
+        )
 
     # --- inputs ----------------------------------------------------------------------
     @property
@@ -142,47 +145,55 @@ class JointPlant:
             self._locked[motor] = None
         elif self._locked[motor] is None:
             self._locked[motor] = self._x[index]
+        self._any_locked = self._locked != [None, None]
 
     @property
     def locked_motors(self) -> tuple[bool, bool]:
         return self._locked[0] is not None, self._locked[1] is not None
 
     def step(self, v_micro: float, v_macro: float) -> None:
-        """Apply the two voltage commands [V] for one period, then take the next sample."""
+        """Apply the two voltage commands [V] for one period, then take the next sample.
+
+        One flat method, the rare cases aside: it runs every period, and in Python each call
+        and attribute look-up saved here is a per cent of the period's cost."""
         h, x0 = self.period, self._x
         micro_amp, macro_amp = self.micro_amplifier, self.macro_amplifier
-        v_m = micro_amp.command(v_micro)
-        v_M = macro_amp.command(v_macro)
-        clamped_m, clamped_M = v_m, v_M
+        # the bridges: clamp the commands; the current limits in force
+        v_m = clamped_m = micro_amp.command(v_micro)
+        v_M = clamped_M = macro_amp.command(v_macro)
         lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
-        if not self._inductive:  # the algebraic current jumps with V: bound it at the start too
+        # the period (again if a current ends it beyond its limit), then any seized rotor
+        if self._inductive:
+            x = self._integrator.step(x0, v_m, v_M, h)
+            i_m, i_M = x[MICRO_CURRENT], x[MACRO_CURRENT]
+        else:  # the algebraic current jumps with V: bound it at the start too
             kb_m, R_m, kb_M, R_M = self._electrics
             v_m = _bound(v_m, kb_m * x0[BETA_RATE], R_m * lim_m)
             v_M = _bound(v_M, kb_M * x0[THETA_RATE], R_M * lim_M)
-        x = self._integrator.step(x0, v_m, v_M, h)
-        i_m, i_M = self._currents(x, v_m, v_M)
-        for _ in range(LIMIT_ITERATIONS):
-            over_m = abs(i_m) > lim_m * (1.0 + LIMIT_RTOL)
-            over_M = abs(i_M) > lim_M * (1.0 + LIMIT_RTOL)
-            if not (over_m or over_M):
-                break
-            if over_m:
-                v_m = self._limited_voltage(x0, 0, v_m, i_m, lim_m)
-            if over_M:
-                v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
             x = self._integrator.step(x0, v_m, v_M, h)
-            i_m, i_M = self._currents(x, v_m, v_M)
-        if self._locked[0] is not None or self._locked[1] is not None:
+            i_m = (v_m - kb_m * x[BETA_RATE]) / R_m  # = self._currents, inline
+            i_M = (v_M - kb_M * x[THETA_RATE]) / R_M
+        if abs(i_m) > lim_m * _OVER_LIMIT or abs(i_M) > lim_M * _OVER_LIMIT:
+            x, v_m, v_M, i_m, i_M = self._limit_currents(x0, x, v_m, v_M, i_m, i_M)
+        if self._any_locked:
             x = self._hold_locked(x0, x, (v_m, v_M))
             i_m, i_M = self._currents(x, v_m, v_M)
         self._x = x
         self._applied = (v_m, v_M)
-        self._commanded = (float(v_micro), float(v_macro))
+        self._commanded = (v_micro, v_macro)
+        self.step_index += 1
+        # the books: surge budgets, ratings and contacts; then the sample
         micro_amp.end_period(i_m, v_m != clamped_m)
         macro_amp.end_period(i_M, v_M != clamped_M)
-        self.step_index += 1
-        self._book(x, i_m, i_M)
-        self._sample(i_m, i_M)
+        st = self.status
+        kt_m, kt_M = self._torque_constants
+        st.micro.book(x[BETA_RATE], kt_m * i_m, h)
+        st.macro.book(x[THETA_RATE], kt_M * i_M, h)
+        if self._in_contact or self._integrator.last_modes != (0, 0):
+            self._book_contacts()
+        self._feedback = self._sensors.sample(
+            self.step_index * self.period_ns, x[BETA], x[THETA], v_m, v_M, i_m, i_M
+        )
 
     # --- outputs ----------------------------------------------------------------------
     @property
@@ -234,8 +245,8 @@ class JointPlant:
             payload_mass=self.payload_mass,
             micro_voltage_applied=self._applied[0],
             macro_voltage_applied=self._applied[1],
-            micro_voltage_command=self._commanded[0],
-            macro_voltage_command=self._commanded[1],
+            micro_voltage_command=float(self._commanded[0]),
+            macro_voltage_command=float(self._commanded[1]),
             micro_current_limit=self.micro_amplifier.current_limit,
             macro_current_limit=self.macro_amplifier.current_limit,
         )
@@ -268,6 +279,27 @@ class JointPlant:
         kb_m, R_m, kb_M, R_M = self._electrics
         return (v_m - kb_m * x[BETA_RATE]) / R_m, (v_M - kb_M * x[THETA_RATE]) / R_M
 
+    def _limit_currents(
+        self, x0: list[float], x: list[float], v_m: float, v_M: float, i_m: float, i_M: float
+    ) -> tuple[list[float], float, float, float, float]:
+        """A current ended the period beyond its limit: lower that voltage and integrate the
+        period again, until both end within the limits (x, v_m, v_M, i_m, i_M)."""
+        h = self.period
+        lim_m = self.micro_amplifier.status.current_limit
+        lim_M = self.macro_amplifier.status.current_limit
+        for _ in range(LIMIT_ITERATIONS):
+            over_m = abs(i_m) > lim_m * _OVER_LIMIT
+            over_M = abs(i_M) > lim_M * _OVER_LIMIT
+            if not (over_m or over_M):
+                break
+            if over_m:
+                v_m = self._limited_voltage(x0, 0, v_m, i_m, lim_m)
+            if over_M:
+                v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
+            x = self._integrator.step(x0, v_m, v_M, h)
+            i_m, i_M = self._currents(x, v_m, v_M)
+        return x, v_m, v_M, i_m, i_M
+
     def _limited_voltage(
         self, x0: list[float], motor: int, v: float, i: float, lim: float
     ) -> float:
@@ -287,34 +319,23 @@ class JointPlant:
         v_max = p.amplifier.max_voltage
         return min(max(v_new, -v_max), v_max)
 
-    def _book(self, x: list[float], i_m: float, i_M: float) -> None:
-        p, h, st = self.params, self.period, self.status
-        st.micro.book(x[BETA_RATE], p.micro.torque_constant * i_m, h)
-        st.macro.book(x[THETA_RATE], p.macro.torque_constant * i_M, h)
-        c = st.contacts
+    def _book_contacts(self) -> None:
+        """The contact flags and times of the period that just ended (called while in contact
+        and once after: out of contact nothing changes)."""
         link, nut = self._integrator.last_modes
+        c, h = self.status.contacts, self.period
         c.link_contact, c.nut_contact = link != 0, nut != 0
         if link:
             c.link_contact_time += h
         if nut:
             c.nut_contact_time += h
-
-    def _sample(self, i_m: float, i_M: float) -> None:
-        x = self._x
-        v_m, v_M = self._applied
-        ms, Ms = self._micro_sensors, self._macro_sensors
-        w_m, c_m = ms.measure(v_m, i_m)
-        w_M, c_M = Ms.measure(v_M, i_M)
-        self._feedback = MotorFeedback(  # positional: this runs every period
-            self.step_index * self.period_ns,
-            ms.counts(x[BETA]),
-            Ms.counts(x[THETA]),
-            w_m,
-            w_M,
-            c_m,
-            c_M,
-        )
+        self._in_contact = link != 0 or nut != 0
 
 
 def _bound(v: float, center: float, half_width: float) -> float:
-    return min(max(v, center - half_width), center + half_width)
+    """v clamped to center +- half_width (comparisons: cheaper than min(max()) per period)."""
+    if v > center + half_width:
+        return center + half_width
+    if v < center - half_width:
+        return center - half_width
+    return v

@@ -12,14 +12,22 @@ order, so the same seed gives the same stream.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
+from functools import partial
 
 import numpy as np
 
+from mm_msgs_py.messages import MotorFeedback
 from mm_msgs_py.units import TWO_PI
-from mm_sim.model.params import MotorParams, SensorParams
+from mm_sim.model.params import PlantParams
 
 NOISE_BLOCK = 4096
+
+# A MotorFeedback from its 7 fields in order: tuple.__new__ skips the NamedTuple's
+# keyword-parsing constructor (it costs as much as the rest of a sample; the same object).
+_new_feedback = partial(tuple.__new__, MotorFeedback)
 
 
 class GaussianStream:
@@ -27,59 +35,66 @@ class GaussianStream:
 
     def __init__(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
-        self._block: list[float] = []
-        self._next = 0
+        # ``draw`` is the iterator's C-level __next__: no Python frame per number
+        self.draw = itertools.chain.from_iterable(self._blocks()).__next__
 
-    def draw(self) -> float:
-        if self._next >= len(self._block):
-            self._block = self._rng.standard_normal(NOISE_BLOCK).tolist()
-            self._next = 0
-        value = self._block[self._next]
-        self._next += 1
-        return value
+    def _blocks(self) -> Iterator[list[float]]:
+        while True:
+            yield self._rng.standard_normal(NOISE_BLOCK).tolist()
 
 
-class MotorSensors:
-    """Encoder, back-EMF velocity and current measurement of one motor."""
+class JointSensors:
+    """Encoders, back-EMF velocities and current measurements of both motors, one sample per
+    period. The noise is drawn in the order micro velocity, micro current, macro velocity,
+    macro current (a noise-free channel draws nothing)."""
 
-    def __init__(
-        self,
-        motor: MotorParams,
-        sensors: SensorParams,
-        counts_per_turn: int,
-        period: float,
-        rng: GaussianStream,
-    ) -> None:
-        self._cpt = counts_per_turn
-        self._R = motor.resistance
-        self._kb = motor.back_emf_constant
-        self._sigma_v = sensors.back_emf_noise_std / motor.back_emf_constant
-        self._sigma_i = sensors.current_noise_std
+    def __init__(self, params: PlantParams, seed: int) -> None:
+        sensors = params.sensors
+        self._cpt = params.transmission.counts_per_turn
+        self._noise = GaussianStream(seed).draw
+        self._constants = tuple(  # (R, k_b, sigma_v, sigma_i) of the micro, then macro motor
+            value
+            for motor in (params.micro, params.macro)
+            for value in (
+                motor.resistance,
+                motor.back_emf_constant,
+                sensors.back_emf_noise_std / motor.back_emf_constant,
+                sensors.current_noise_std,
+            )
+        )
         tau = sensors.velocity_filter_time_constant
-        self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-period / tau)
-        self._noise = rng.draw
-        self._velocity: float | None = None
+        self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-params.control_period / tau)
+        self._velocity: tuple[float, float] | None = None  # the filters' outputs
 
-    def counts(self, motor_angle: float) -> int:
-        # the arithmetic of Transmission.counts, so plant and contract agree on count edges
-        return math.floor(motor_angle * self._cpt / TWO_PI)
-
-    def velocity(self, v_applied: float, current: float) -> float:
-        """Filtered back-EMF velocity [rad/s] for this sample."""
-        v = (v_applied - self._R * current) / self._kb
-        if self._sigma_v > 0.0:
-            v += self._sigma_v * self._noise()
-        if self._velocity is None:  # the filter starts at the first measurement
-            self._velocity = v
-        else:
-            self._velocity += self._alpha * (v - self._velocity)
-        return self._velocity
-
-    def measure(self, v_applied: float, current: float) -> tuple[float, float]:
-        """(back-EMF velocity, measured current) of this sample, in that draw order."""
-        return self.velocity(v_applied, current), self.current(current)
-
-    def current(self, current: float) -> float:
-        if self._sigma_i > 0.0:
-            return current + self._sigma_i * self._noise()
-        return current
+    def sample(
+        self,
+        stamp_ns: int,
+        beta: float,
+        theta: float,
+        v_m: float,
+        v_M: float,
+        i_m: float,
+        i_M: float,
+    ) -> MotorFeedback:
+        """The sample for motor angles [rad], applied voltages [V] and true currents [A]."""
+        R_m, kb_m, sv_m, si_m, R_M, kb_M, sv_M, si_M = self._constants
+        noise = self._noise
+        w_m = (v_m - R_m * i_m) / kb_m
+        if sv_m > 0.0:
+            w_m += sv_m * noise()
+        if si_m > 0.0:
+            i_m += si_m * noise()
+        w_M = (v_M - R_M * i_M) / kb_M
+        if sv_M > 0.0:
+            w_M += sv_M * noise()
+        if si_M > 0.0:
+            i_M += si_M * noise()
+        if self._velocity is not None:  # the filters start at the first measurement
+            f_m, f_M = self._velocity
+            alpha = self._alpha
+            w_m = f_m + alpha * (w_m - f_m)
+            w_M = f_M + alpha * (w_M - f_M)
+        self._velocity = w_m, w_M
+        cpt = self._cpt  # the arithmetic of Transmission.counts: plant and contract agree
+        counts_m, counts_M = math.floor(beta * cpt / TWO_PI), math.floor(theta * cpt / TWO_PI)
+        return _new_feedback((stamp_ns, counts_m, counts_M, w_m, w_M, i_m, i_M))
