@@ -5,7 +5,6 @@ of (s since the start, MB))."""
 
 from __future__ import annotations
 
-import json
 import re
 import struct
 from collections import Counter
@@ -14,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from mm_msgs_py import topics
+from mm_msgs_py.node_runtime import published_counts_in
 
-PUBLISHED_RE = re.compile(r"\[mm_arm\] published (\{.*\})")
 RECORDER_RE = re.compile(r"^\s*(/\S+): received (\d+), written (\d+)", re.MULTILINE)
 EXCEPTION_RE = re.compile(r"Traceback|Exception")
 STAMP = struct.Struct("<iI")  # builtin_interfaces/Time in little-endian CDR
@@ -23,8 +22,7 @@ STAMP_BE = struct.Struct(">iI")
 
 
 def published_counts(child: Any) -> dict[str, int] | None:
-    match = PUBLISHED_RE.search(child.log_path.read_text(errors="replace"))
-    return json.loads(match.group(1)) if match else None
+    return published_counts_in(child.log_path.read_text(errors="replace"))
 
 
 @dataclass

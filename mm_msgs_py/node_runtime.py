@@ -25,6 +25,16 @@ EXIT_CONFIG_ERROR = 2
 EXIT_RUNTIME_ERROR = 1
 
 
+PUBLISHED = "[mm_arm] published"  # the line a node prints at exit: its published counts
+
+
+def published_counts_in(text: str) -> dict[str, int] | None:
+    """The counts of the last ``[mm_arm] published {...}`` line in a node's output (None if
+    it printed none): what soak tests and tests compare with a recording."""
+    lines = [line for line in text.splitlines() if line.startswith(PUBLISHED + " ")]
+    return json.loads(lines[-1][len(PUBLISHED) + 1 :]) if lines else None
+
+
 class PeerTimeoutError(RuntimeError):
     """A peer the node depends on stopped answering (the message names the topic)."""
 
@@ -138,7 +148,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] |
             if callable(published):  # for soak tests: what was sent, to compare with a bag
                 counts.update(published())
         if any(callable(getattr(node, "published_counts", None)) for node in nodes):
-            print(f"[mm_arm] published {json.dumps(counts)}", file=sys.stderr, flush=True)
+            print(f"{PUBLISHED} {json.dumps(counts)}", file=sys.stderr, flush=True)
         for node in nodes:
             if executor is not None:  # (the EventsExecutor holds the nodes' handles till then)
                 executor.remove_node(node)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from mm_msgs_py.node_runtime import published_counts_in
+
 pytest.importorskip("rclpy")
 
 
@@ -64,7 +66,8 @@ def test_a_realtime_run_with_a_fault_is_recorded_and_analysed(tmp_path: Path):
     timing = report["diagnostics"]["mm_plant: timing"]
     counts = report["message_counts"]
     log = (out / "plant_node.log").read_text()
-    published = json.loads(log[log.rindex("[mm_arm] published ") :].split(" ", 2)[2])
+    published = published_counts_in(log)
+    assert published is not None, log[-2000:]
     assert published["/plant/ground_truth"] > 0
     for topic, n in published.items():
         assert counts[topic.lstrip("/")] == n, topic

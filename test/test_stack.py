@@ -3,7 +3,6 @@ process, with their own names, parameters and topics, exactly as when run alone.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
@@ -23,6 +22,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from mm_control import analysis  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
 from mm_msgs_py.messages import GroundTruth  # noqa: E402
+from mm_msgs_py.node_runtime import published_counts_in  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
@@ -55,8 +55,9 @@ def stack(namespace: str, *own: str, ros: tuple[str, ...] = ()) -> subprocess.Po
 
 
 def published(stderr: str) -> dict[str, int]:
-    line = [x for x in stderr.splitlines() if x.startswith("[mm_arm] published ")][-1]
-    return json.loads(line.split(" ", 2)[2])
+    counts = published_counts_in(stderr)
+    assert counts is not None, stderr[-2000:]
+    return counts
 
 
 def test_the_stack_runs_a_lockstep_graph_in_one_process_and_records_it(namespace, tmp_path):
