@@ -29,7 +29,10 @@ from mm_sim.model.sensors import JointSensors
 
 LIMIT_ITERATIONS = 4
 LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
-_OVER_LIMIT = 1.0 + LIMIT_RTOL
+# A limited period ends just inside the limit, never a rounding error above it: a current
+# read as 3.0000000001 A would be a run above the continuous limit to anyone checking.
+_OVER_LIMIT = 1.0
+_LIMIT_TARGET = 1.0 - LIMIT_RTOL
 
 
 @dataclass
@@ -163,7 +166,9 @@ class JointPlant:
         v_M = clamped_M = macro_amp.command(v_macro)
         lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
         # the period (again if a current ends it beyond its limit), then any seized rotor
-        if self._inductive:
+        if self._any_locked:
+            x, v_m, v_M, i_m, i_M = self._step_locked(x0, v_m, v_M, lim_m, lim_M)
+        elif self._inductive:
             x = self._integrator.step(x0, v_m, v_M, h)
             i_m, i_M = x[MICRO_CURRENT], x[MACRO_CURRENT]
         else:  # the algebraic current jumps with V: bound it at the start too
@@ -175,9 +180,6 @@ class JointPlant:
             i_M = (v_M - kb_M * x[THETA_RATE]) / R_M
         if abs(i_m) > lim_m * _OVER_LIMIT or abs(i_M) > lim_M * _OVER_LIMIT:
             x, v_m, v_M, i_m, i_M = self._limit_currents(x0, x, v_m, v_M, i_m, i_M)
-        if self._any_locked:
-            x = self._hold_locked(x0, x, (v_m, v_M))
-            i_m, i_M = self._currents(x, v_m, v_M)
         self._x = x
         self._applied = (v_m, v_M)
         self._commanded = (v_micro, v_macro)
@@ -252,6 +254,49 @@ class JointPlant:
         )
 
     # --- internals ----------------------------------------------------------------------
+    def _step_locked(
+        self, x0: list[float], v_m: float, v_M: float, lim_m: float, lim_M: float
+    ) -> tuple[list[float], float, float, float, float]:
+        """A period with a seized rotor. The integrator does not know a rotor is held, so its
+        current is not the stalled motor's: a locked motor's voltage is bounded first by its
+        own stall law (no back-EMF), then a free motor's by the integrator as usual, then the
+        held angles and the stall currents are imposed (x, v_m, v_M, i_m, i_M)."""
+        volts, limits = [v_m, v_M], (lim_m, lim_M)
+        kb_R = self._electrics
+        for motor in (0, 1):
+            if self._locked[motor] is not None:
+                volts[motor] = self._stall_bounded(x0, motor, volts[motor], limits[motor])
+            elif not self._inductive:  # a free motor's algebraic current, bounded at the start
+                kb, R = kb_R[2 * motor], kb_R[2 * motor + 1]
+                rate = x0[(BETA_RATE, THETA_RATE)[motor]]
+                volts[motor] = _bound(volts[motor], kb * rate, R * limits[motor])
+        x = self._integrator.step(x0, volts[0], volts[1], self.period)
+        i_m, i_M = self._currents(x, *volts)
+        # only a free motor's integrated current is its real one (a held one's is set below)
+        over_m = self._locked[0] is None and abs(i_m) > lim_m * _OVER_LIMIT
+        over_M = self._locked[1] is None and abs(i_M) > lim_M * _OVER_LIMIT
+        if over_m or over_M:
+            x, volts[0], volts[1], i_m, i_M = self._limit_currents(
+                x0, x, volts[0], volts[1], i_m, i_M, (over_m, over_M)
+            )
+        x = self._hold_locked(x0, x, (volts[0], volts[1]))
+        i_m, i_M = self._currents(x, *volts)
+        return x, volts[0], volts[1], i_m, i_M
+
+    def _stall_bounded(self, x0: list[float], motor: int, v: float, lim: float) -> float:
+        """v bounded so that a stalled motor's current ends the period within +-lim.
+
+        Stalled, I(h) = V/R (1 - e) + I0 e with e = exp(-h R/L) (inductive), or I = V/R
+        (quasi-static, e = 0): increasing in V, so the bound is an interval of V."""
+        m = self.params.micro if motor == 0 else self.params.macro
+        i0, decay = 0.0, 0.0
+        if self._inductive:
+            i0 = x0[(MICRO_CURRENT, MACRO_CURRENT)[motor]]
+            decay = math.exp(-self.period / m.electrical_time_constant)
+        scale = m.resistance / (1.0 - decay)
+        lim *= _LIMIT_TARGET
+        return min(max(v, scale * (-lim - i0 * decay)), scale * (lim - i0 * decay))
+
     def _hold_locked(
         self, x0: list[float], x: list[float], volts: tuple[float, float]
     ) -> list[float]:
@@ -280,16 +325,24 @@ class JointPlant:
         return (v_m - kb_m * x[BETA_RATE]) / R_m, (v_M - kb_M * x[THETA_RATE]) / R_M
 
     def _limit_currents(
-        self, x0: list[float], x: list[float], v_m: float, v_M: float, i_m: float, i_M: float
+        self,
+        x0: list[float],
+        x: list[float],
+        v_m: float,
+        v_M: float,
+        i_m: float,
+        i_M: float,
+        free: tuple[bool, bool] = (True, True),
     ) -> tuple[list[float], float, float, float, float]:
         """A current ended the period beyond its limit: lower that voltage and integrate the
-        period again, until both end within the limits (x, v_m, v_M, i_m, i_M)."""
+        period again, until both end within the limits (x, v_m, v_M, i_m, i_M). Only the
+        motors in ``free`` are limited here (a seized one is bounded by ``_stall_bounded``)."""
         h = self.period
         lim_m = self.micro_amplifier.status.current_limit
         lim_M = self.macro_amplifier.status.current_limit
         for _ in range(LIMIT_ITERATIONS):
-            over_m = abs(i_m) > lim_m * _OVER_LIMIT
-            over_M = abs(i_M) > lim_M * _OVER_LIMIT
+            over_m = free[0] and abs(i_m) > lim_m * _OVER_LIMIT
+            over_M = free[1] and abs(i_M) > lim_M * _OVER_LIMIT
             if not (over_m or over_M):
                 break
             if over_m:
@@ -315,7 +368,7 @@ class JointPlant:
             gain = (1.0 - m.back_emf_constant * dw) / m.resistance
         if gain <= 0.0:
             raise ParameterError(f"non-positive voltage-to-current gain {gain} (motor {motor})")
-        v_new = v + (math.copysign(lim, i) - i) / gain
+        v_new = v + (math.copysign(lim * _LIMIT_TARGET, i) - i) / gain
         v_max = p.amplifier.max_voltage
         return min(max(v_new, -v_max), v_max)
 
