@@ -58,6 +58,9 @@ RESETS: dict[str, tuple[str, ...]] = {
 # they are plant time from 0 (lockstep, seen by a node that does not use sim time).
 WALL_CLOCK_STAMPS_NS = 3600 * 10**9
 TIMING_STATUS = "mm_plant: timing"
+# plant/diagnostics: the physical parameters the plant runs (dotted names, as repr text), in
+# the first message and then once a second, so a bag says which arm it recorded
+PHYSICS_STATUS = "mm_plant: physics"
 TIME_ORIGIN_KEY = "time_origin_ns"
 
 # Joint and motor names used in JointState / JointTrajectory messages.

@@ -403,7 +403,7 @@ def make_plots(
     label: str | None = None,
 ) -> list[Path]:
     """The figures of one run (see the module docstring) in ``out_dir``; returns their paths."""
-    cfg = config or AnalysisConfig()
+    cfg = (config or AnalysisConfig()).for_run(run)
     trace = Trace(run, signals(run, cfg), label or Path(run.source).name, COLORS[0])
     return _figures([trace], Path(out_dir), cfg, "")
 
@@ -416,9 +416,10 @@ def compare_plots(
     config: AnalysisConfig | None = None,
 ) -> list[Path]:
     """The same figures with both runs overlaid (``compare_*.png``); returns their paths."""
-    cfg = config or AnalysisConfig()
+    base = config or AnalysisConfig()
+    cfg = base.for_run(run_a)  # (limits and stops drawn: run A's arm)
     traces = [
-        Trace(r, signals(r, cfg), n, c)
+        Trace(r, signals(r, base), n, c)
         for r, n, c in zip((run_a, run_b), names, COLORS, strict=True)
     ]
     return _figures(traces, Path(out_dir), cfg, "compare_")

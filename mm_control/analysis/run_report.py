@@ -264,8 +264,7 @@ def _payload(run: RunData, s: Signals, cfg: AnalysisConfig) -> list[PayloadMetri
     if not len(t):
         return []
     bounds = [(float(t[0]), None)] + [(c.t, c) for c in run.payload_changes]
-    lk = cfg.plant.link
-    gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
+    gain = cfg.plant.link.balance_point(1.0)  # the true arm's (cfg resolved for the run)
     out = []
     for j, (t0, change) in enumerate(bounds):
         i0 = metrics.index_at(t, t0)
@@ -466,7 +465,7 @@ def _limiting_summary(events: list[LimitingEvent]) -> list[LimitingSummary]:
 
 def analyze(run: RunData, config: AnalysisConfig | None = None) -> Report:
     """All the metrics of the module docstring, as a ``Report``."""
-    cfg = config or AnalysisConfig()
+    cfg = (config or AnalysisConfig()).for_run(run)
     s = signals(run, cfg)
     t, err = s.t, s.error
     events = _limiting(s, cfg)

@@ -14,25 +14,46 @@ effect from the period that ends there, so it is detected within one period of t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from mm_control.bags.run_data import PlanRecord, RunData, Series
+from mm_msgs_py import topics
 from mm_sim.model.params import PlantParams
+from mm_sim.model.plant_parameters import params_from_physics_text
 
 
 @dataclass(frozen=True)
 class AnalysisConfig:
     """Thresholds of the analysis; ``plant`` gives the limits (table 5-3) and constants."""
 
-    plant: PlantParams = field(default_factory=PlantParams)
+    # the arm that ran: None = the physics its plant reported on plant/diagnostics (the
+    # "mm_plant: physics" status; see ``for_run``), else the report's
+    plant: PlantParams | None = None
+    # what the controllers believe: the balance point of the estimate is m_hat g l / (k r)
+    # of this model (the report's, the controllers' default)
+    model: PlantParams = field(default_factory=PlantParams)
     tracking_spec_deg: float = 0.5  # the report's requirement on |phi - phi_d|
     settling_threshold: float = 0.02  # step_info band, fraction of the final approach
     settle_band_deg: float = 0.05  # |phi - target| band after the planned end of a move
     mass_bands: tuple[float, float] = (0.05, 0.01)  # relative bands for the estimate
     nut_band: float = 1e-3  # m, nut to the true mass's balance point
     peak_torque_factor: float = 4.0  # report: peak torque limited to 4..5 x continuous
+
+
+    def for_run(self, run: RunData) -> AnalysisConfig:
+        """This configuration with ``plant`` resolved for ``run``: the physics its plant
+        reported, else the report's (a bag recorded before plants reported them)."""
+        if self.plant is not None:
+            return self
+        return replace(self, plant=reported_physics(run) or PlantParams())
+
+
+def reported_physics(run: RunData) -> PlantParams | None:
+    """The plant's physical parameters as it reported them in the run, if it did."""
+    text = run.diagnostics.last.get(topics.PHYSICS_STATUS)
+    return params_from_physics_text(text) if text else None
 
 
 @dataclass
@@ -126,8 +147,9 @@ def _reference_from_plans(t: np.ndarray, plans: list[PlanRecord], hold: float) -
 
 def signals(run: RunData, config: AnalysisConfig | None = None) -> Signals:
     """The run's signals on the ground-truth grid (see the module docstring for the sources)."""
-    cfg = config or AnalysisConfig()
+    cfg = (config or AnalysisConfig()).for_run(run)
     p = cfg.plant
+    assert p is not None  # (resolved by for_run)
     tr = run.truth
     grid = tr.ns
     t = tr.t
@@ -156,7 +178,7 @@ def signals(run: RunData, config: AnalysisConfig | None = None) -> Signals:
         ]
     )
     current = pair("current")
-    gain = p.link.gravity * p.link.link_length / (p.link.spring_stiffness * p.link.spring_radius)
+    gain_true, gain_model = p.link.balance_point(1.0), cfg.model.link.balance_point(1.0)
     return Signals(
         t=t,
         phi=phi,
@@ -164,8 +186,8 @@ def signals(run: RunData, config: AnalysisConfig | None = None) -> Signals:
         a=tr["nut_position"],
         m_true=tr["payload_mass"],
         m_hat=m_hat,
-        a_balance_estimate=m_hat * gain,
-        a_balance_true=tr["payload_mass"] * gain,
+        a_balance_estimate=m_hat * gain_model,
+        a_balance_true=tr["payload_mass"] * gain_true,
         v_command=v_cmd,
         v_plant_command=plant_cmd,
         v_applied=pair("voltage_applied"),

@@ -47,6 +47,8 @@ from mm_msgs_py.messages import (
     TrajectoryKnots,
     goal_points_from_msg,
 )
+from mm_sim.model.params import PlantParams
+from mm_sim.model.plant_parameters import physics_text
 
 
 def _field_layout(cls: Any, names: Sequence[str]) -> dict[str, tuple[str, str]]:
@@ -434,12 +436,15 @@ def _duration_quantized(seconds: float) -> float:
     return int(sec) + int(nsec) * 1e-9
 
 
-def run_from_result(result: Any, source: str = "in-memory run") -> RunData:
+def run_from_result(
+    result: Any, source: str = "in-memory run", physics: PlantParams | None = None
+) -> RunData:
     """``RunData`` of an in-memory ``closed_loop.ClosedLoopResult`` (the signals it records).
 
     Commands, estimates and the reference are on the sample grid already; plans are quantized
     to ns as the ``trajectory`` topic carries them. Without a bag there are no feedback,
-    diagnostics or goal messages."""
+    diagnostics or goal messages; ``physics`` (the plant's parameters, when they are not the
+    report's) is reported as the plant node reports it, for the analysis."""
     t = np.asarray(result.t, dtype=float)
     ns = np.round(t * 1e9).astype(np.int64)
     n = len(t)
@@ -494,6 +499,8 @@ def run_from_result(result: Any, source: str = "in-memory run") -> RunData:
         goals=[],
         plans=plans,
         payload_changes=_payload_changes(truth),
-        diagnostics=DiagnosticsSummary(),
+        diagnostics=DiagnosticsSummary(
+            last={} if physics is None else {topics.PHYSICS_STATUS: physics_text(physics)}
+        ),
         message_counts={},
     )

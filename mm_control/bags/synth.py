@@ -37,7 +37,7 @@ from mm_msgs_py import topics
 from mm_msgs_py.messages import FEEDBACK_NAMES, GROUND_TRUTH_NAMES
 from mm_sim.model.params import InitialConditions, PlantParams
 from mm_sim.model.plant import JointPlant
-from mm_sim.node.diagnostics import plant_statuses
+from mm_sim.node.diagnostics import physics_status, plant_statuses
 
 TRACKING_STATE = "mm_tracking_controller/state"
 BALANCING_STATE = "mm_balancing_controller/state"
@@ -233,7 +233,8 @@ class RunBagWriter:
         return msg
 
     def _diagnostics(self, plant: JointPlant, ns: int) -> Any:
-        """The amplifier, rating and hard-stop statuses ``mm_plant`` publishes."""
+        """The amplifier, rating and hard-stop statuses ``mm_plant`` publishes, and its
+        physics (every time: a synthetic bag is small)."""
         out = [
             self._DiagStatus(
                 level=r.level,
@@ -242,7 +243,7 @@ class RunBagWriter:
                 hardware_id="mm_arm",
                 values=[self._KeyValue(key=k, value=v) for k, v in r.key_values()],
             )
-            for r in plant_statuses(plant)
+            for r in [*plant_statuses(plant), physics_status(plant.params)]
         ]
         return self._DiagArray(header=self._header(ns), status=out)
 

@@ -240,3 +240,30 @@ def plant_config(values: dict[str, Any]) -> tuple[PlantParams, InitialConditions
                 raise ParameterError(f"initial_{field_name}: {err}") from None
         raise
     return params, initial
+
+
+def physics_text(params: PlantParams) -> dict[str, str]:
+    """{dotted name: repr text} of every leaf of ``params`` (the physics, the electrical
+    model and the period): what the plant reports, exact to the last bit."""
+    return {name: repr(value) for name, value in flatten(params).items()}
+
+
+def params_from_physics_text(text: dict[str, str]) -> PlantParams:
+    """The ``PlantParams`` of ``physics_text`` output (names it lacks keep their defaults;
+    an unknown name or a value that does not parse raises ``ParameterError`` naming it)."""
+    defaults = flatten(PlantParams())
+    values: dict[str, Any] = {}
+    for name, raw in text.items():
+        if name not in defaults:
+            raise ParameterError(f"{name} is no plant parameter")
+        default = defaults[name]
+        try:
+            if isinstance(default, bool):
+                values[name] = raw == "True"
+            elif isinstance(default, str):
+                values[name] = raw.strip("'\"")
+            else:
+                values[name] = type(default)(raw)
+        except ValueError:
+            raise ParameterError(f"{name} = {raw!r} is not a {type(default).__name__}") from None
+    return config_from_values(PlantParams(), values)

@@ -14,7 +14,9 @@ from typing import Any
 
 from mm_msgs_py import topics
 from mm_sim.model.faults import FaultInjector
+from mm_sim.model.params import PlantParams
 from mm_sim.model.plant import JointPlant
+from mm_sim.model.plant_parameters import physics_text
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
@@ -116,6 +118,13 @@ def timing_status(
             "feedback_published": feedback_published,
             topics.TIME_ORIGIN_KEY: stepping.time_origin_ns,
         },
+    )
+
+
+def physics_status(params: PlantParams) -> StatusReport:
+    """The physical parameters the plant runs (``plant_parameters.physics_text``)."""
+    return StatusReport(
+        topics.PHYSICS_STATUS, OK, "the plant's physical parameters", physics_text(params)
     )
 
 

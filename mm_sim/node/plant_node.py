@@ -63,11 +63,19 @@ from mm_sim.model.plant_parameters import (
     unknown_physics,
 )
 from mm_sim.node.command_log import BadCommandLog
-from mm_sim.node.diagnostics import OK, WARN, faults_status, plant_statuses, timing_status
+from mm_sim.node.diagnostics import (
+    OK,
+    WARN,
+    faults_status,
+    physics_status,
+    plant_statuses,
+    timing_status,
+)
 from mm_sim.node.lockstep_stepping import LockstepStepping
 from mm_sim.node.realtime_stepping import RealtimeStepping
 
 DIAGNOSTICS_PERIOD = 0.1  # s of plant time
+PHYSICS_EVERY = 10  # diagnostics messages: the physics status once a second
 
 
 class PlantNode(Node):
@@ -161,6 +169,7 @@ class PlantNode(Node):
         self._truth_msg = JointState()
         self._clock_msg = Clock()
         self._diag_every = max(1, round(DIAGNOSTICS_PERIOD / self.params.control_period))
+        self._diagnostics_published = 0
         self._truth_every = int(values["ground_truth_decimation"])
         self.feedback_published = 0
         self.samples_published = 0  # samples sent (each has a /clock tick in lockstep)
@@ -419,7 +428,11 @@ class PlantNode(Node):
             self.mode, self.stepping, self.samples_published, self.feedback_published
         )
         faults = faults_status(self.faults, self.plant)
-        for report in [*plant_statuses(self.plant), timing, faults]:
+        reports = [*plant_statuses(self.plant), timing, faults]
+        if self._diagnostics_published % PHYSICS_EVERY == 0:
+            reports.append(physics_status(self.plant.params))
+        self._diagnostics_published += 1
+        for report in reports:
             arr.status.append(
                 diagnostic_status(report.name, report.level, report.message, report.values)
             )
