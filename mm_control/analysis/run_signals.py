@@ -41,7 +41,6 @@ class AnalysisConfig:
     nut_band: float = 1e-3  # m, nut to the true mass's balance point
     peak_torque_factor: float = 4.0  # report: peak torque limited to 4..5 x continuous
 
-
     def for_run(self, run: RunData) -> AnalysisConfig:
         """This configuration with ``plant`` resolved for ``run``: the physics its plant
         reported, else the report's (a bag recorded before plants reported them)."""
