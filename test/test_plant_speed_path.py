@@ -53,7 +53,7 @@ def test_scalar_step_equals_the_dense_matrix_step(model_name: str, modes, h: flo
     params = PlantParams(electrical_model=model_name)
     tr = params.transmission
     integ = ExponentialIntegrator(params, MASS)
-    rng = random.Random(hash((model_name, modes, h)) & 0xFFFF)
+    rng = random.Random(f"{model_name} {modes} {h!r}")  # (a str seed: the same every run)
     for _ in range(50):
         x = [
             tr.micro_motor_angle(rng.uniform(0.0, math.pi)),

@@ -2,13 +2,20 @@
 
 Motor-side coordinates q = [beta, theta], beta = k_g phi, theta = k_G a / n, n = p / 2 pi:
 
-    (J_m + m l^2/k_g^2) beta'' + B_m beta' + (1/k_g)(k a r - m g l) sin(phi) = k_i I_m + tau_l/k_g
-    J_M theta''                + B_M theta' + (n/k_G) k (a - r cos(phi))      = k_I I_M + F_n n/k_G
+    (J_m + m l^2/k_g^2) beta'' + B_m beta' + f_m(beta') + (1/k_g)(k a r - m g l) sin(phi)
+                                                                    = k_i I_m + tau_l/k_g
+    J_M theta''  + B_M theta' + f_M(theta') + (n/k_G) k (a - r cos(phi)) = k_I I_M + F_n n/k_G
     L_m I_m' + R_m I_m = V_m - k_b beta'          L_M I_M' + R_M I_M = V_M - k_B theta'
 
-tau_l and F_n are the hard-stop contacts (zero inside the travel): linear spring-dampers
--K (x - x_stop) - D x' past a stop. With L = 0 (``quasi_static``) the currents are algebraic,
-I = (V - k_b q') / R, which gives the report's eq. 2-4.
+f(w) = tau_c tanh(w / omega_eps) is each motor's Coulomb friction at its shaft (``MotorParams``
+``coulomb_friction``, ``friction_smoothing_speed``; tau_c = 0 by default, the report's model),
+smoothed over |w| ~ omega_eps so that the equations stay an ODE. Acting on the motor shaft as
+the viscous term does, it reaches the link through the k_g:1 gear and the nut through the
+lead screw. A load torque tau below tau_c is not held rigidly: the shaft creeps at
+w = omega_eps atanh(tau / tau_c) (B w and the back-EMF braking neglected), so a small omega_eps
+makes a nearly rigid hold. tau_l and F_n are the hard-stop contacts (zero inside the travel):
+linear spring-dampers -K (x - x_stop) - D x' past a stop. With L = 0 (``quasi_static``) the
+currents are algebraic, I = (V - k_b q') / R, which gives the report's eq. 2-4.
 
 State layout: x = [beta, beta', theta, theta', I_m, I_M] (inductive) or the first four
 (quasi_static); u = applied voltages [V_m, V_M]. ``JointModel`` holds the derived constants of
@@ -24,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mm_sim.model.params import PlantParams
+from mm_sim.model.params import MotorParams, PlantParams
 
 BETA, BETA_RATE, THETA, THETA_RATE, MICRO_CURRENT, MACRO_CURRENT = range(6)
 
@@ -92,6 +99,14 @@ class JointModel:
             return 0.0
         return -st.nut_stiffness * (a - stop) - self.nut_contact_damping * a_rate
 
+    @staticmethod
+    def friction_torque(motor: MotorParams, rate: float) -> float:
+        """f(w) = tau_c tanh(w / omega_eps) [N m]: the motor's Coulomb friction at its shaft
+        (opposing w; exactly 0.0 without friction, so the default model is the report's)."""
+        if motor.coulomb_friction == 0.0:
+            return 0.0
+        return motor.coulomb_friction * math.tanh(rate / motor.friction_smoothing_speed)
+
     def spring_force_on_nut(self, phi: float, a: float) -> float:
         """k (a - r cos phi) [N]: the spring's pull on the nut along the screw."""
         lk = self.params.link
@@ -113,6 +128,7 @@ class JointModel:
         tau_link = self.link_contact_torque(phi, wm / kg)
         wm_dot = (
             -mi.viscous_damping * wm
+            - self.friction_torque(mi, wm)
             - unbalance * math.sin(phi) / kg
             + mi.torque_constant * i_m
             + tau_link / kg
@@ -120,6 +136,7 @@ class JointModel:
         f_nut = self.nut_contact_force(a, n * wM / kG)
         wM_dot = (
             -ma.viscous_damping * wM
+            - self.friction_torque(ma, wM)
             - (n / kG) * self.spring_force_on_nut(phi, a)
             + ma.torque_constant * i_M
             + f_nut * n / kG
@@ -150,13 +167,15 @@ class JointModel:
         return energy
 
     def power_flows(self, x: Sequence[float], u: Sequence[float]) -> tuple[float, float, float]:
-        """(electrical power in, copper loss, viscous + contact-damping loss) [W]."""
+        """(electrical power in, copper loss, viscous + friction + contact-damping loss) [W]."""
         p, st, tr = self.params, self.params.stops, self.params.transmission
         i_m, i_M = self.currents(x, u)
         p_in = u[0] * i_m + u[1] * i_M
         copper = p.micro.resistance * i_m**2 + p.macro.resistance * i_M**2
         damping = p.micro.viscous_damping * x[BETA_RATE] ** 2
         damping += p.macro.viscous_damping * x[THETA_RATE] ** 2
+        damping += self.friction_torque(p.micro, x[BETA_RATE]) * x[BETA_RATE]  # f(w) w >= 0
+        damping += self.friction_torque(p.macro, x[THETA_RATE]) * x[THETA_RATE]
         phi, a = self.link_angle(x), self.nut_position(x)
         if not st.link_min <= phi <= st.link_max:
             damping += self.link_contact_damping * (x[BETA_RATE] / tr.micro_gear_ratio) ** 2

@@ -48,6 +48,14 @@ class MotorParams(Validated):
     back_emf_constant: float = quantity(0.0212, "V s/rad", 1e-4, 10.0, "k_b: back-EMF constant")
     rated_speed: float = quantity(1026.0, "rad/s", 1.0, 1e5, "max. motor speed (a rating)")
     rated_torque: float = quantity(0.00697, "N m", 1e-6, 100.0, "max. continuous torque")
+    # Coulomb friction at the shaft, smoothed so the model stays an ODE (see dynamics.py):
+    # torque loss B w + tau_c tanh(w / omega_eps). 0 = the report's frictionless motor.
+    coulomb_friction: float = quantity(
+        0.0, "N m", 0.0, 1.0, "tau_c: Coulomb friction torque at the motor shaft"
+    )
+    friction_smoothing_speed: float = quantity(
+        1.0, "rad/s", 1e-4, 1e3, "omega_eps: speed over which the friction's sign is smoothed"
+    )
 
     @property
     def electrical_time_constant(self) -> float:
