@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from math import cos
 
-from mm_control.laws.feedback_linearization import AxisGains, AxisReference, FeedbackLinearization
+from mm_control.laws.feedback_linearization import AxisGains, FeedbackLinearization
 from mm_control.laws.measurement import Measurement
 from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import Validated, quantity
@@ -67,33 +68,58 @@ class BalanceReferenceFilter:
     """a_d -> (a_r, a_r', a_r'') with bounded speed and acceleration (see module docstring)."""
 
     def __init__(self, config: BalanceReferenceConfig) -> None:
-        self.config = config
+        self.config = c = config
         self.position: float | None = None
         self.rate = 0.0
         self.accel = 0.0
+        # the configuration's products, once (the same factors: 0.5 w_n |e| = (0.5 w_n) |e|)
+        self._half_bandwidth = 0.5 * c.bandwidth
+        self._brake = 1.6 * c.max_accel
+        self._double_bandwidth = 2.0 * c.bandwidth
 
     def update(self, dt: float, target: float, measured: float) -> tuple[float, float, float]:
-        """Advance over the period that just ended, then return the reference at its end."""
+        """Advance over the period that just ended, then return the reference at its end.
+
+        Every period: the bounds are comparisons, not min()/max() calls (the same results:
+        max(x, lo) is lo when lo > x, else x; min(x, hi) is hi when hi < x, else x)."""
         c = self.config
         if not c.filtered:
             self.position, self.rate, self.accel = target, 0.0, 0.0
             return target, 0.0, 0.0
-        if self.position is None:
-            self.position, self.rate, self.accel = measured, 0.0, 0.0
+        position, rate, accel = self.position, self.rate, self.accel
+        if position is None:
+            position, rate, accel = measured, 0.0, 0.0
         else:
-            self.position += self.rate * dt + 0.5 * self.accel * dt * dt
-            self.rate += self.accel * dt
-        err = target - self.position
-        speed = min(
-            c.max_speed, 0.5 * c.bandwidth * abs(err), math.sqrt(1.6 * c.max_accel * abs(err))
-        )
-        v_des = math.copysign(speed, err)
-        self.accel = min(max(2.0 * c.bandwidth * (v_des - self.rate), -c.max_accel), c.max_accel)
-        return self.position, self.rate, self.accel
+            position += rate * dt + 0.5 * accel * dt * dt
+            rate += accel * dt
+        err = target - position
+        size = abs(err)
+        # speed = min(v_max, (w_n/2) |e|, sqrt(1.6 a_max |e|))
+        speed = c.max_speed
+        proportional = self._half_bandwidth * size
+        if proportional < speed:
+            speed = proportional
+        braking = math.sqrt(self._brake * size)
+        if braking < speed:
+            speed = braking
+        a_max = c.max_accel
+        accel = self._double_bandwidth * (math.copysign(speed, err) - rate)
+        if -a_max > accel:
+            accel = -a_max
+        if a_max < accel:
+            accel = a_max
+        self.position, self.rate, self.accel = position, rate, accel
+        return position, rate, accel
 
 
 class BalancingController:
-    """``update(t, dt, measurement) -> V_M``; ``set_mass_estimate(m)`` moves the target."""
+    """``update(t, dt, measurement) -> V_M``; ``set_mass_estimate(m)`` moves the target.
+
+    ``update`` runs every period: the target and the outer loop are written out (``target``
+    and ``outer_loop``, the same operations), with the constants read once here (model and
+    configuration do not change), the voltage is clamped by ``clamp_voltage`` only when it
+    is outside the supply range, and the state is kept as the tuple ``state_values`` (the
+    ``BalancingState`` fields in order) until someone reads ``state``."""
 
     def __init__(
         self, config: BalancingConfig, model: VoltageModel, initial_mass_estimate: float
@@ -103,36 +129,82 @@ class BalancingController:
         self.law = FeedbackLinearization(model, AxisGains(), config.gains)
         self.filter = BalanceReferenceFilter(config.reference)
         self.mass_estimate = initial_mass_estimate
-        self.state: BalancingState | None = None
+        self.state_values: tuple[float, ...] | None = None  # BalancingState's fields
+        self._state: BalancingState | None = None  # built from state_values when read
+        margin, g = config.reference.nut_margin, config.gains
+        self._travel = (model.nut_min + margin, model.nut_max - margin)
+        # the gains, balance_point's and macro_voltage's numbers (VoltageModel: fixed once
+        # built), and the supply limit: within +-V_max clamp_voltage returns v itself
+        self._constants = (
+            model.kG,
+            model.n,
+            g.kp,
+            g.kd,
+            g.lam,
+            model.g,
+            model.l,
+            model.kr,
+            model.macro_inertia,
+            model.macro_damping,
+            model.macro_spring_gain,
+            model.r,
+            model.kg,
+            model.max_voltage,
+        )
+
+    @property
+    def state(self) -> BalancingState | None:
+        """The state after the last update (None before the first)."""
+        if self._state is None and self.state_values is not None:
+            self._state = BalancingState(*self.state_values)
+        return self._state
 
     def set_mass_estimate(self, m_hat: float) -> None:
         self.mass_estimate = float(m_hat)
 
     def target(self) -> float:
         """a_d: the balance point of the present estimate, inside the nut travel."""
-        md, margin = self.model, self.config.reference.nut_margin
-        a_star = md.balance_point(self.mass_estimate)
-        return min(max(a_star, md.nut_min + margin), md.nut_max - margin)
+        low, high = self._travel
+        a_star = self.model.balance_point(self.mass_estimate)
+        if low > a_star:  # = min(max(a_star, low), high), as comparisons
+            a_star = low
+        if high < a_star:
+            a_star = high
+        return a_star
 
     def update(self, t: float, dt: float, measurement: Measurement) -> float:
         md = self.model
-        target = self.target()
+        kG, n, kp, kd, lam, gravity, length, kr, M, C, spring, r, kg, v_max = self._constants
+        low, high = self._travel  # target(), inline: a* = m_hat g l / (k r) in the travel
+        target = self.mass_estimate * gravity * length / kr
+        if low > target:
+            target = low
+        if high < target:
+            target = high
         a_r, a_r_rate, a_r_accel = self.filter.update(dt, target, measurement.a)
-        ref = AxisReference(
-            md.macro_angle(a_r), md.macro_angle(a_r_rate), md.macro_angle(a_r_accel)
-        )
-        out = self.law.macro(measurement.beta, measurement.theta, measurement.theta_rate, ref)
-        v = md.clamp_voltage(out.voltage)
-        self.state = BalancingState(
-            t=t,
-            mass_estimate=self.mass_estimate,
-            target=target,
-            reference=a_r,
-            reference_rate=a_r_rate,
-            reference_accel=a_r_accel,
-            error=measurement.a - a_r,
-            sliding=out.sliding,
-            voltage=v,
-            voltage_unclamped=out.voltage,
+        theta, theta_rate = measurement.theta, measurement.theta_rate
+        # the outer loop on theta_r = k_G a_r / n: e_2 = theta - theta_r, s_2 = e_2' + lambda e_2
+        e = theta - a_r * kG / n
+        e_rate = theta_rate - a_r_rate * kG / n
+        s = e_rate + lam * e
+        w = a_r_accel * kG / n - lam * e_rate - kd * s - kp * e
+        # eq. 4-2, row 2: V_M = M_22 w_2 + C_22 theta' + G_2(beta, theta), i.e.
+        # md.macro_voltage(beta, theta, theta', w) written out (the same operations)
+        G = spring * (n * theta / kG - r * cos(measurement.beta / kg))
+        v = v_unclamped = M * w + C * theta_rate + G
+        if not -v_max <= v <= v_max:  # (False for NaN: clamp_voltage's 0 V)
+            v = md.clamp_voltage(v)
+        self._state = None
+        self.state_values = (
+            t,
+            self.mass_estimate,
+            target,
+            a_r,
+            a_r_rate,
+            a_r_accel,
+            measurement.a - a_r,
+            s,
+            v,
+            v_unclamped,
         )
         return v

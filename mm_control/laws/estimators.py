@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from mm_control.laws.measurement import Measurement
 from mm_control.laws.model import VoltageModel
@@ -114,8 +115,7 @@ class EstimatorConfig(Validated):
         return min(max(m, self.mass_min), self.mass_max)
 
 
-@dataclass(frozen=True)
-class EstimatorInput:
+class EstimatorInput(NamedTuple):
     """What an estimator gets each period."""
 
     measurement: Measurement
@@ -124,13 +124,21 @@ class EstimatorInput:
     reference_accel: float  # beta_r'' of the micro axis [rad/s^2]
 
 
+def _lowpass_gain(bandwidth: float, dt: float) -> float | None:
+    """1 - e^{-w T} of the exact discretization of w/(s + w) (None: w infinite, no filter)."""
+    return None if bandwidth == math.inf else 1.0 - math.exp(-bandwidth * dt)
+
+
 class PayloadEstimator:
     """Base: ``update(t, dt, sample) -> m_hat`` and the present ``mass_estimate``.
 
-    The laws call ``estimate``: while ``frozen`` (set by the node while its safety supervisor
-    has stopped the arm: with a motor stuck or an amplifier off the regressor's model does
-    not hold, and an estimate drifting then would move the balance point) the estimate stays
-    where it was."""
+    The laws call ``estimate`` (or ``estimate_values``, the same with the sample's fields as
+    arguments: the laws' hot path, no ``EstimatorInput`` built): while ``frozen`` (set by the
+    node while its safety supervisor has stopped the arm: with a motor stuck or an amplifier
+    off the regressor's model does not hold, and an estimate drifting then would move the
+    balance point) the estimate stays where it was. A subclass implements ``update``, or
+    ``update_values`` (``update`` with the sample's fields as arguments) and ``update`` in
+    terms of it, as the estimators here do: one code path."""
 
     def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
         self.config = config
@@ -144,111 +152,211 @@ class PayloadEstimator:
             return self.mass_estimate
         return self.update(t, dt, sample)
 
+    def estimate_values(
+        self,
+        t: float,
+        dt: float,
+        measurement: Measurement,
+        applied_voltage: float,
+        sliding: float,
+        reference_accel: float,
+    ) -> float:
+        """``estimate`` of ``EstimatorInput(measurement, applied_voltage, sliding,
+        reference_accel)``."""
+        if self.frozen:
+            return self.mass_estimate
+        return self.update_values(t, dt, measurement, applied_voltage, sliding, reference_accel)
+
     def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
         del t, dt, sample
         return self.mass_estimate
+
+    def update_values(
+        self,
+        t: float,
+        dt: float,
+        measurement: Measurement,
+        applied_voltage: float,
+        sliding: float,
+        reference_accel: float,
+    ) -> float:
+        """``update`` of ``EstimatorInput(measurement, applied_voltage, sliding,
+        reference_accel)``."""
+        return self.update(
+            t, dt, EstimatorInput(measurement, applied_voltage, sliding, reference_accel)
+        )
 
 
 class FixedEstimator(PayloadEstimator):
     """``none``: m_hat = the initial estimate."""
 
+    def update_values(
+        self,
+        t: float,
+        dt: float,
+        measurement: Measurement,
+        applied_voltage: float,
+        sliding: float,
+        reference_accel: float,
+    ) -> float:
+        return self.mass_estimate
+
 
 class SlidingModeEstimator(PayloadEstimator):
     """m_hat = clamp( w/(s+w) [ m_hat - rho sgn(s Y) ] ), Y = dV_m/dm at beta_r''."""
 
+    def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
+        super().__init__(config, model, initial_mass)
+        self._bounds_relay = config.sm_relay == "bounds"
+        self._dt = math.nan  # the period the cached filter gain is for (nan: none yet)
+        self._gain = 0.0
+
     def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        return self.update_values(t, dt, *sample)
+
+    def update_values(
+        self,
+        t: float,
+        dt: float,
+        measurement: Measurement,
+        applied_voltage: float,
+        sliding: float,
+        reference_accel: float,
+    ) -> float:
         c = self.config
-        meas = sample.measurement
-        Y = self.model.micro_regressor(meas.beta, sample.reference_accel)
-        x = sample.sliding * Y
+        Y = self.model.micro_regressor(measurement.beta, reference_accel)
+        x = sliding * Y
         if c.sm_boundary_layer > 0.0:
             u = min(max(x / c.sm_boundary_layer, -1.0), 1.0)
         else:
             u = (x > 0.0) - (x < 0.0)
-        if c.sm_relay == "bounds":  # the report's: the model's payload at a bound
-            self.signal = c.mass_min if u > 0 else c.mass_max if u < 0 else self.mass_estimate
+        m_hat = self.mass_estimate
+        if self._bounds_relay:  # the report's: the model's payload at a bound
+            self.signal = c.mass_min if u > 0 else c.mass_max if u < 0 else m_hat
         else:  # the relay switches the model's payload by +-rho about the present estimate
-            self.signal = self.mass_estimate - c.sm_switching_amplitude * u
+            self.signal = m_hat - c.sm_switching_amplitude * u
         if dt > 0.0:
-            alpha = 1.0 - math.exp(-c.sm_filter_bandwidth * dt)
+            if dt != self._dt:  # 1 - e^{-w T}, once per period length
+                self._dt, self._gain = dt, 1.0 - math.exp(-c.sm_filter_bandwidth * dt)
             # clamp the filter state itself, not only its output: no wind-up past a bound
             # while the relay keeps asking for more (true payload at the bound)
-            self.mass_estimate = c.clamp(
-                self.mass_estimate + alpha * (self.signal - self.mass_estimate)
-            )
+            self.mass_estimate = c.clamp(m_hat + self._gain * (self.signal - m_hat))
         return self.mass_estimate
 
 
-class _Lowpass:
-    """First-order w/(s+w), exact for an input held over the period (callers pass the period's
-    mean for smooth signals: second-order accurate)."""
-
-    __slots__ = ("bandwidth", "value")
-
-    def __init__(self, bandwidth: float) -> None:
-        self.bandwidth = bandwidth
-        self.value = 0.0  # zero start: the filtered identity holds from t = 0 (plant at rest)
-
-    def step(self, dt: float, u: float) -> float:
-        if self.bandwidth == math.inf:
-            self.value = u
-        else:
-            self.value += (1.0 - math.exp(-self.bandwidth * dt)) * (u - self.value)
-        return self.value
-
-
 class LeastSquaresEstimator(PayloadEstimator):
-    """Filtered prediction error + recursive least squares with forgetting (section 4-3)."""
+    """Filtered prediction error + recursive least squares with forgetting (section 4-3).
+
+    Seven first-order filters run every period (the lag stage and H(s) for V, sin(phi) and
+    a sin(phi), and H(s) for beta'). ``update_values`` is the hot path of every controller
+    period, written flat: the filters' states travel as one tuple (one load and one store a
+    period, not fourteen), their gains 1 - e^{-w T} and the forgetting factor e^{-T/T_f} are
+    computed once per period length (``_set_period``) instead of once per filter and sample,
+    and the model's and configuration's numbers are read once (``_constants``; both are fixed
+    for the estimator's life). The arithmetic is that of the module docstring's equations,
+    grouped as the ``VoltageModel`` constants are: the same numbers."""
 
     def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
         super().__init__(config, model, initial_mass)
-        w = config.ls_filter_bandwidth
         lag = config.ls_velocity_lag
-        lag_bw = math.inf if lag == 0.0 else 1.0 / lag
-        # lag stage (matches the velocity sensor) then H(s), for V, sin(phi) and a sin(phi)
-        self._lag = {k: _Lowpass(lag_bw) for k in ("v", "s", "as")}
-        self._h = {k: _Lowpass(w) for k in ("v", "s", "as", "rate")}
+        self._lag_bandwidth = math.inf if lag == 0.0 else 1.0 / lag
+        # (lag stage V, sin phi, a sin phi; H(s) V, sin phi, a sin phi, beta'): the lag stage
+        # matches the velocity sensor. Zero start: the filtered identity holds from t = 0 (at
+        # rest).
+        self._filters = (0.0,) * 7
+        self._dt = math.nan  # the period ``_gains`` are for (nan: none yet)
+        # (lag-stage gain or None: no lag stage (ls_velocity_lag = 0), H gain, forgetting)
+        self._gains: tuple[float | None, float, float] = (None, 0.0, 1.0)
+        self._constants = (
+            config.ls_filter_bandwidth,  # w
+            model.micro_rotor_inertia,  # R_m J_m / k_i
+            model.micro_damping,  # C_11
+            model.micro_spring_per_nut,  # R_m k r / (k_i k_g)
+            model.micro_inertia_per_kg,  # R_m l^2 / (k_i k_g^2)
+            model.micro_gravity_per_kg,  # R_m g l / (k_i k_g)
+            config.ls_reset_threshold,
+            1.0 / config.ls_initial_covariance,  # P^{-1} after a reset
+            1.0 / config.ls_max_covariance,  # the floor on P^{-1}
+            config.mass_min,
+            config.mass_max,
+        )
         self._information = 1.0 / config.ls_initial_covariance  # P^{-1}
         self._previous: tuple[float, float, float] | None = None
         self.covariance = config.ls_initial_covariance
         self.resets = 0
 
-    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
-        c, md = self.config, self.model
-        meas = sample.measurement
-        sin_phi = math.sin(meas.phi)
-        now = (sin_phi, meas.a * sin_phi, meas.beta_rate)
-        if self._previous is None or dt <= 0.0:
-            self._previous = now  # no period has elapsed yet: nothing to filter
-            return self.mass_estimate
-        prev = self._previous
-        self._previous = now
-        # V was held over the period; the smooth signals enter as the period's mean
-        lag, h = self._lag, self._h
-        hv = h["v"].step(dt, lag["v"].step(dt, sample.applied_voltage))
-        hs = h["s"].step(dt, lag["s"].step(dt, 0.5 * (prev[0] + now[0])))
-        has = h["as"].step(dt, lag["as"].step(dt, 0.5 * (prev[1] + now[1])))
-        hrate = h["rate"].step(dt, 0.5 * (prev[2] + now[2]))
-        haccel = c.ls_filter_bandwidth * (meas.beta_rate - hrate)  # H[s beta'] = w (b' - Hb')
-        rki = md.micro_volt_per_torque  # R_m / k_i
-        y = (
-            hv
-            - md.micro_rotor_inertia * haccel
-            - md.micro_damping * hrate
-            - rki * md.k * md.r / md.kg * has
+    def _set_period(self, dt: float) -> None:
+        forgetting = self.config.ls_forgetting_time
+        self._dt = dt
+        self._gains = (
+            _lowpass_gain(self._lag_bandwidth, dt),
+            1.0 - math.exp(-self.config.ls_filter_bandwidth * dt),
+            math.exp(-dt / forgetting) if forgetting > 0.0 else 1.0,
         )
-        W = md.micro_inertia_per_kg * haccel - rki * md.g * md.l / md.kg * hs
-        eps = y - W * self.mass_estimate
-        forget = math.exp(-dt / c.ls_forgetting_time) if c.ls_forgetting_time > 0.0 else 1.0
-        if c.ls_reset_threshold > 0.0 and abs(eps) > c.ls_reset_threshold:
+
+    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
+        return self.update_values(t, dt, *sample)
+
+    def update_values(
+        self,
+        t: float,
+        dt: float,
+        measurement: Measurement,
+        applied_voltage: float,
+        sliding: float,
+        reference_accel: float,
+    ) -> float:
+        sin_phi = math.sin(measurement.phi)
+        a_sin_phi = measurement.a * sin_phi
+        rate = measurement.beta_rate
+        prev = self._previous
+        self._previous = (sin_phi, a_sin_phi, rate)
+        if prev is None or dt <= 0.0:
+            return self.mass_estimate  # no period has elapsed yet: nothing to filter
+        if dt != self._dt:
+            self._set_period(dt)
+        lag, h, forget = self._gains
+        lag_v, lag_s, lag_as, hv, hs, has, hrate = self._filters
+        # V was held over the period; the smooth signals enter as the period's mean
+        u_v = applied_voltage
+        u_s = 0.5 * (prev[0] + sin_phi)
+        u_as = 0.5 * (prev[1] + a_sin_phi)
+        if lag is not None:  # the lag stage, x <- x + (1 - e^{-T/lag}) (u - x); else it
+            u_v = lag_v = lag_v + lag * (u_v - lag_v)  # passes its input (infinitely fast)
+            u_s = lag_s = lag_s + lag * (u_s - lag_s)
+            u_as = lag_as = lag_as + lag * (u_as - lag_as)
+        hv += h * (u_v - hv)  # H(s): x <- x + (1 - e^{-w T}) (u - x)
+        hs += h * (u_s - hs)
+        has += h * (u_as - has)
+        hrate += h * (0.5 * (prev[2] + rate) - hrate)
+        self._filters = (lag_v, lag_s, lag_as, hv, hs, has, hrate)
+        w, J, C, spring, inertia_per_kg, gravity_per_kg, threshold, reset, floor, lo, hi = (
+            self._constants
+        )
+        haccel = w * (rate - hrate)  # H[s beta'] = w (b' - Hb')
+        y = hv - J * haccel - C * hrate - spring * has
+        W = inertia_per_kg * haccel - gravity_per_kg * hs
+        m_hat = self.mass_estimate
+        eps = y - W * m_hat
+        information = self._information
+        if threshold > 0.0 and abs(eps) > threshold:
             # the data no longer fit the estimate (the payload changed): forget the past
-            self._information = 1.0 / c.ls_initial_covariance
+            information = reset
             self.resets += 1
-        self._information = max(forget * self._information + W * W * dt, 1.0 / c.ls_max_covariance)
-        self.covariance = 1.0 / self._information
+        information = forget * information + W * W * dt
+        if floor > information:  # = max(information, floor)
+            information = floor
+        self._information = information
+        self.covariance = covariance = 1.0 / information
         self.signal = eps
-        self.mass_estimate = c.clamp(self.mass_estimate + self.covariance * W * eps * dt)
-        return self.mass_estimate
+        m_hat += covariance * W * eps * dt
+        # = config.clamp(m_hat): min(max(m_hat, lo), hi)
+        if lo > m_hat:
+            m_hat = lo
+        if hi < m_hat:
+            m_hat = hi
+        self.mass_estimate = m_hat
+        return m_hat
 
 
 def make_estimator(

@@ -31,6 +31,7 @@ Voltages returned here are *unclamped*; the controllers clamp to the amplifier's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from mm_control.laws.model import VoltageModel
 from mm_msgs_py.validation import Validated, quantity
@@ -50,17 +51,16 @@ class AxisGains(Validated):
         return self.kd + self.lam, self.kp + self.lam * self.kd
 
 
-@dataclass(frozen=True)
-class AxisReference:
-    """q_d, q_d', q_d'' of one axis in motor coordinates [rad, rad/s, rad/s^2]."""
+class AxisReference(NamedTuple):
+    """q_d, q_d', q_d'' of one axis in motor coordinates [rad, rad/s, rad/s^2] (NamedTuples,
+    this and ``AxisOutput``: immutable and cheap to build, once a period)."""
 
     q: float
     q_rate: float
     q_accel: float
 
 
-@dataclass(frozen=True)
-class AxisOutput:
+class AxisOutput(NamedTuple):
     """The law's result for one axis, for the command and for the ~/state topic."""
 
     voltage: float  # V, unclamped
@@ -95,22 +95,16 @@ class FeedbackLinearization:
         self, beta: float, beta_rate: float, theta: float, ref: AxisReference, m_hat: float
     ) -> AxisOutput:
         """Row 1: V_m = M_11(m_hat) w_1 + C_11 beta' + G_1(beta, theta, m_hat)."""
-        md = self.model
         w, e, e_rate, s, q_r_accel = outer_loop(self.micro_gains, beta, beta_rate, ref)
-        v = (
-            md.micro_inertia(m_hat) * w
-            + md.micro_damping * beta_rate
-            + md.micro_gravity(beta, theta, m_hat)
-        )
+        v = self.model.micro_voltage(beta, beta_rate, w, theta, m_hat)
         return AxisOutput(v, e, e_rate, s, q_r_accel, w)
 
     def macro(
         self, beta: float, theta: float, theta_rate: float, ref: AxisReference
     ) -> AxisOutput:
         """Row 2: V_M = M_22 w_2 + C_22 theta' + G_2(beta, theta) (payload-free)."""
-        md = self.model
         w, e, e_rate, s, q_r_accel = outer_loop(self.macro_gains, theta, theta_rate, ref)
-        v = md.macro_inertia * w + md.macro_damping * theta_rate + md.macro_gravity(beta, theta)
+        v = self.model.macro_voltage(beta, theta, theta_rate, w)
         return AxisOutput(v, e, e_rate, s, q_r_accel, w)
 
     def voltages(

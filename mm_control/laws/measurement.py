@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
 
 from mm_msgs_py.messages import MotorFeedback
-from mm_msgs_py.units import Transmission
+from mm_msgs_py.units import TWO_PI, Transmission
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 
 VELOCITY_SOURCES = ("back_emf", "encoder")
@@ -53,9 +55,10 @@ class MeasurementConfig(Validated):
             )
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """One processed sample. Angles in rad, nut in m, rates per second, currents in A."""
+class Measurement(NamedTuple):
+    """One processed sample. Angles in rad, nut in m, rates per second, currents in A.
+
+    A NamedTuple (immutable, typed, cheap to build: the controllers make one every period)."""
 
     t: float
     beta: float  # micro motor angle
@@ -70,36 +73,14 @@ class Measurement:
     macro_current: float
 
 
+# A Measurement from its 11 fields in order: tuple.__new__ skips the NamedTuple's
+# keyword-parsing constructor (the same object, a fraction of the cost).
+_new_measurement = partial(tuple.__new__, Measurement)
+
+
 def _alpha(dt: float, tau: float) -> float:
     """Gain of the exact discretization of a first-order low-pass (1 when tau = 0)."""
     return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
-
-
-class _RateChannel:
-    """Rate of one motor from back-EMF or from the encoder, with its filter state."""
-
-    def __init__(self, config: MeasurementConfig) -> None:
-        self._encoder = config.velocity_source == "encoder"
-        self._tau = (
-            config.encoder_filter_time_constant
-            if self._encoder
-            else config.back_emf_filter_time_constant
-        )
-        self._angle: float | None = None
-        self._rate: float | None = None
-
-    def update(self, dt: float, angle: float, back_emf_rate: float) -> float:
-        if self._encoder:
-            # the first sample has no predecessor: start at rest (the plant starts at rest)
-            raw = 0.0 if self._angle is None or dt <= 0.0 else (angle - self._angle) / dt
-        else:
-            raw = back_emf_rate
-        self._angle = angle
-        if self._rate is None:
-            self._rate = raw
-        else:
-            self._rate += _alpha(dt, self._tau) * (raw - self._rate)
-        return self._rate
 
 
 def non_finite(feedback: MotorFeedback) -> bool:
@@ -141,32 +122,75 @@ def encoder_jump(
 
 
 class MeasurementProcessor:
-    """Stateful converter MotorFeedback -> Measurement (one per controller)."""
+    """Stateful converter MotorFeedback -> Measurement (one per controller).
+
+    ``update`` runs every period in every controller: it is written out flat, with the
+    transmission's constants read once here (``Transmission`` is frozen) and the filter gain
+    computed once per period length instead of per sample. The arithmetic is that of
+    ``Transmission.motor_angle``, ``link_angle`` and ``nut_position``, operation for
+    operation: the same numbers."""
 
     def __init__(
         self, config: MeasurementConfig | None = None, transmission: Transmission | None = None
     ) -> None:
-        self.config = config or MeasurementConfig()
-        self.transmission = transmission or Transmission()
-        self._micro = _RateChannel(self.config)
-        self._macro = _RateChannel(self.config)
+        self.config = config = config or MeasurementConfig()
+        self.transmission = tr = transmission or Transmission()
+        # (cpt, k_g, n, k_G); n = p / 2 pi is a property: computed once here
+        self._constants = (
+            tr.counts_per_turn,
+            tr.micro_gear_ratio,
+            tr.screw_lead,
+            tr.macro_gear_ratio,
+        )
+        self._encoder = config.velocity_source == "encoder"
+        self._tau = (
+            config.encoder_filter_time_constant
+            if self._encoder
+            else config.back_emf_filter_time_constant
+        )
+        self._dt = math.nan  # the period the cached gain is for (nan: none yet)
+        self._gain = 1.0  # _alpha(self._dt, self._tau)
+        self._started = False  # the filters start at the first sample
+        self._beta = self._theta = 0.0  # the previous motor angles (encoder source)
+        self._beta_rate = self._theta_rate = 0.0  # the filters' outputs
 
     def update(self, t: float, dt: float, feedback: MotorFeedback) -> Measurement:
-        tr = self.transmission
-        beta = tr.motor_angle(feedback.micro_counts)
-        theta = tr.motor_angle(feedback.macro_counts)
-        beta_rate = self._micro.update(dt, beta, feedback.micro_velocity)
-        theta_rate = self._macro.update(dt, theta, feedback.macro_velocity)
-        return Measurement(
-            t=t,
-            beta=beta,
-            beta_rate=beta_rate,
-            theta=theta,
-            theta_rate=theta_rate,
-            phi=tr.link_angle(beta),
-            phi_rate=tr.link_angle(beta_rate),
-            a=tr.nut_position(theta),
-            a_rate=tr.nut_position(theta_rate),
-            micro_current=feedback.micro_current,
-            macro_current=feedback.macro_current,
+        cpt, kg, lead, kG = self._constants
+        beta = (feedback.micro_counts + 0.5) * TWO_PI / cpt  # Transmission.motor_angle
+        theta = (feedback.macro_counts + 0.5) * TWO_PI / cpt
+        if self._encoder:  # the difference quotient (q_k - q_{k-1}) / T
+            if not self._started or dt <= 0.0:
+                # the first sample has no predecessor: start at rest (the plant starts at rest)
+                raw_m = raw_M = 0.0
+            else:
+                raw_m = (beta - self._beta) / dt
+                raw_M = (theta - self._theta) / dt
+            self._beta, self._theta = beta, theta
+        else:
+            raw_m, raw_M = feedback.micro_velocity, feedback.macro_velocity
+        if self._started:  # v <- v + alpha (raw - v)
+            if dt != self._dt:
+                self._dt, self._gain = dt, _alpha(dt, self._tau)
+            gain = self._gain
+            beta_rate = self._beta_rate
+            beta_rate += gain * (raw_m - beta_rate)
+            theta_rate = self._theta_rate
+            theta_rate += gain * (raw_M - theta_rate)
+        else:
+            beta_rate, theta_rate, self._started = raw_m, raw_M, True
+        self._beta_rate, self._theta_rate = beta_rate, theta_rate
+        return _new_measurement(
+            (
+                t,
+                beta,
+                beta_rate,
+                theta,
+                theta_rate,
+                beta / kg,  # phi = beta / k_g
+                beta_rate / kg,
+                lead * theta / kG,  # a = n theta / k_G
+                lead * theta_rate / kG,
+                feedback.micro_current,
+                feedback.macro_current,
+            )
         )

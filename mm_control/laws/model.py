@@ -52,6 +52,11 @@ class VoltageModel:
         self.micro_damping = self._Rki * mi.viscous_damping + mi.back_emf_constant  # [V s/rad]
         self.micro_torque_to_volt = self._Rki / self.kg  # link torque [N m] -> V at stall
         self.micro_back_emf = mi.back_emf_constant
+        # products the hot paths would otherwise form every period, grouped exactly as the
+        # expressions below group them (so the numbers are the same)
+        self.micro_gravity_per_kg = self._Rki * self.g * self.l / self.kg  # [V/kg], sin phi = 1
+        self.micro_spring_per_nut = self._Rki * self.k * self.r / self.kg  # [V/m], sin phi = 1
+        self.kr = self.k * self.r  # [N]: the spring's k r of the balance point
         # macro row
         RkI = ma.resistance / ma.torque_constant
         self.macro_inertia = RkI * ma.rotor_inertia  # [V s^2/rad]
@@ -73,7 +78,7 @@ class VoltageModel:
 
     def balance_point(self, m: float) -> float:
         """a* = m g l / (k r) [m]: the nut position at which the spring cancels gravity."""
-        return m * self.g * self.l / (self.k * self.r)
+        return m * self.g * self.l / self.kr
 
     # --- eq. 4-1 terms ---------------------------------------------------------------------
     def micro_inertia(self, m: float) -> float:
@@ -84,7 +89,7 @@ class VoltageModel:
         """G_1 = R_m/(k_i k_g) (k a r - m g l) sin(phi) [V]."""
         a = self.nut_position(theta)
         unbalance = self.k * a * self.r - m * self.g * self.l
-        return self._Rki / self.kg * unbalance * math.sin(beta / self.kg)
+        return self.micro_torque_to_volt * unbalance * math.sin(beta / self.kg)
 
     def macro_gravity(self, beta: float, theta: float) -> float:
         """G_2 = R_M n/(k_I k_G) k (a - r cos(phi)) [V] (the spring's pull on the nut)."""
@@ -93,32 +98,42 @@ class VoltageModel:
 
     def micro_regressor(self, beta: float, beta_accel: float) -> float:
         """Y = dV_m/dm = R_m/k_i (l^2/k_g^2 beta'' - g l/k_g sin(phi)) [V/kg]."""
-        return self.micro_inertia_per_kg * beta_accel - self._Rki * self.g * self.l / self.kg * (
-            math.sin(beta / self.kg)
+        return self.micro_inertia_per_kg * beta_accel - self.micro_gravity_per_kg * math.sin(
+            beta / self.kg
         )
 
     def micro_voltage(
         self, beta: float, beta_rate: float, beta_accel: float, theta: float, m: float
     ) -> float:
-        """V_m = M_11 beta'' + C_11 beta' + G_1 [V] (eq. 2-4, first row)."""
+        """V_m = M_11 beta'' + C_11 beta' + G_1 [V] (eq. 2-4, first row).
+
+        ``micro_inertia``, ``micro_gravity`` and ``nut_position`` written out, the same
+        operations in the same order: the laws call this every period."""
+        a = self.n * theta / self.kG
+        unbalance = self.k * a * self.r - m * self.g * self.l
         return (
-            self.micro_inertia(m) * beta_accel
+            (self.micro_rotor_inertia + m * self.micro_inertia_per_kg) * beta_accel
             + self.micro_damping * beta_rate
-            + self.micro_gravity(beta, theta, m)
+            + self.micro_torque_to_volt * unbalance * math.sin(beta / self.kg)
         )
 
     def macro_voltage(
         self, beta: float, theta: float, theta_rate: float, theta_accel: float
     ) -> float:
-        """V_M = M_22 theta'' + C_22 theta' + G_2 [V] (eq. 2-4, second row)."""
+        """V_M = M_22 theta'' + C_22 theta' + G_2 [V] (eq. 2-4, second row; ``macro_gravity``
+        written out, as in ``micro_voltage``)."""
+        a = self.n * theta / self.kG
         return (
             self.macro_inertia * theta_accel
             + self.macro_damping * theta_rate
-            + self.macro_gravity(beta, theta)
+            + self.macro_spring_gain * (a - self.r * math.cos(beta / self.kg))
         )
 
     def clamp_voltage(self, v: float) -> float:
         """The amplifier's supply clamp, applied before a command leaves a controller."""
+        v_max = self.max_voltage
+        if -v_max <= v <= v_max:  # the common case first (False for NaN)
+            return v
         if not math.isfinite(v):
             return 0.0
-        return min(max(v, -self.max_voltage), self.max_voltage)
+        return v_max if v > 0.0 else -v_max

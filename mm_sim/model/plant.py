@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
 
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
@@ -27,6 +30,22 @@ from mm_sim.model.integrator import ExponentialIntegrator
 from mm_sim.model.params import InitialConditions, PlantParams
 from mm_sim.model.sensors import JointSensors
 
+# The fields of ``JointPlant.truth_sample``, in order (GroundTruth's names)
+TRUTH_SAMPLE = (
+    "micro_angle",
+    "micro_rate",
+    "macro_angle",
+    "macro_rate",
+    "micro_current",
+    "macro_current",
+    "payload_mass",
+    "micro_voltage_applied",
+    "macro_voltage_applied",
+    "micro_current_limit",
+    "macro_current_limit",
+)
+# A GroundTruth from its 20 fields in order, skipping the NamedTuple's keyword parsing
+_new_ground_truth = partial(tuple.__new__, GroundTruth)
 LIMIT_ITERATIONS = 4
 LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
 # A limited period ends just inside the limit, never a rounding error above it: a current
@@ -125,8 +144,17 @@ class JointPlant:
             params.macro.resistance,
         )
         self._torque_constants = (params.micro.torque_constant, params.macro.torque_constant)
+        # k_g, n, k_G and k_g k_i: the ground truth's conversions (a property each, else)
+        self._truth_constants = (
+            tr.micro_gear_ratio,
+            tr.screw_lead,
+            tr.macro_gear_ratio,
+            tr.micro_gear_ratio * params.micro.torque_constant,
+        )
         self._in_contact = False  # the contact flags in ``status`` are not both False
-        self._feedback = self._sensors.sample(
+        # the present sample's MotorFeedback: a plain attribute (read once a period by every
+        # controller loop; a property costs a Python call), set by ``step`` alone
+        self.feedback: MotorFeedback = self._sensors.sample(
             0, x[BETA], x[THETA], 0.0, 0.0, *self._currents(x, 0.0, 0.0)
         )
 
@@ -193,7 +221,7 @@ class JointPlant:
         st.macro.book(x[THETA_RATE], kt_M * i_M, h)
         if self._in_contact or self._integrator.last_modes != (0, 0):
             self._book_contacts()
-        self._feedback = self._sensors.sample(
+        self.feedback = self._sensors.sample(
             self.step_index * self.period_ns, x[BETA], x[THETA], v_m, v_M, i_m, i_M
         )
 
@@ -220,38 +248,79 @@ class JointPlant:
         return self.params.transmission.nut_position(self._x[THETA])
 
     @property
-    def feedback(self) -> MotorFeedback:
-        return self._feedback
+    def ground_truth(self) -> GroundTruth:
+        """The present sample's GroundTruth (analysis only): ``truth_sample`` and what follows
+        from it, and the commands."""
+        beta, beta_rate, theta, theta_rate, i_m, i_M, m, v_m, v_M, lim_m, lim_M = self.truth_sample
+        kg, lead, kG, link_torque_constant = self._truth_constants
+        phi = beta / kg  # Transmission.link_angle and nut_position, written out
+        a = lead * theta / kG
+        return _new_ground_truth(
+            (
+                self.step_index * self.period_ns,
+                phi,
+                beta_rate / kg,
+                a,
+                lead * theta_rate / kG,
+                beta,
+                beta_rate,
+                theta,
+                theta_rate,
+                i_m,
+                i_M,
+                link_torque_constant * i_m,
+                self._integrator.model.spring_force_on_nut(phi, a),
+                m,
+                v_m,
+                v_M,
+                float(self._commanded[0]),
+                float(self._commanded[1]),
+                lim_m,
+                lim_M,
+            )
+        )
 
     @property
-    def ground_truth(self) -> GroundTruth:
-        x, p = self._x, self.params
-        tr = p.transmission
-        i_m, i_M = self._currents(x, *self._applied)
-        phi = x[BETA] / tr.micro_gear_ratio
-        a = tr.nut_position(x[THETA])
-        return GroundTruth(
-            stamp_ns=self.stamp_ns,
-            link_angle=phi,
-            link_rate=x[BETA_RATE] / tr.micro_gear_ratio,
-            nut_position=a,
-            nut_rate=tr.nut_position(x[THETA_RATE]),
-            micro_angle=x[BETA],
-            micro_rate=x[BETA_RATE],
-            macro_angle=x[THETA],
-            macro_rate=x[THETA_RATE],
-            micro_current=i_m,
-            macro_current=i_M,
-            micro_link_torque=tr.micro_gear_ratio * p.micro.torque_constant * i_m,
-            spring_force_on_nut=self._integrator.model.spring_force_on_nut(phi, a),
-            payload_mass=self.payload_mass,
-            micro_voltage_applied=self._applied[0],
-            macro_voltage_applied=self._applied[1],
-            micro_voltage_command=float(self._commanded[0]),
-            macro_voltage_command=float(self._commanded[1]),
-            micro_current_limit=self.micro_amplifier.current_limit,
-            macro_current_limit=self.macro_amplifier.current_limit,
+    def truth_sample(self) -> tuple[float, ...]:
+        """The present sample's true numbers a recorder reads every period, the fields
+        ``TRUTH_SAMPLE`` names in that order: the state, the currents, the payload, the applied
+        voltages and the current limits (``ground_truth`` builds on it; ``truth_columns``
+        turns the samples of a run into the GroundTruth columns that follow from them)."""
+        x = self._x
+        v_m, v_M = self._applied
+        if self._inductive:
+            i_m, i_M = x[MICRO_CURRENT], x[MACRO_CURRENT]
+        else:  # = self._currents, inline
+            kb_m, R_m, kb_M, R_M = self._electrics
+            i_m = (v_m - kb_m * x[BETA_RATE]) / R_m
+            i_M = (v_M - kb_M * x[THETA_RATE]) / R_M
+        return (
+            x[BETA],
+            x[BETA_RATE],
+            x[THETA],
+            x[THETA_RATE],
+            i_m,
+            i_M,
+            self._integrator.payload_mass,
+            v_m,
+            v_M,
+            self.micro_amplifier.status.current_limit,
+            self.macro_amplifier.status.current_limit,
         )
+
+    def truth_columns(self, samples: np.ndarray) -> dict[str, np.ndarray]:
+        """The GroundTruth columns of stacked ``truth_sample`` rows (N, 11), by field name:
+        those of ``TRUTH_SAMPLE`` and the joint coordinates and link torque computed from them
+        as ``ground_truth`` computes them, the same operations elementwise (IEEE arithmetic:
+        the same numbers)."""
+        cols = {name: samples[:, i] for i, name in enumerate(TRUTH_SAMPLE)}
+        kg, lead, kG, link_torque_constant = self._truth_constants
+        cols["link_angle"] = cols["micro_angle"] / kg
+        cols["link_rate"] = cols["micro_rate"] / kg
+        cols["nut_position"] = lead * cols["macro_angle"] / kG
+        cols["nut_rate"] = lead * cols["macro_rate"] / kG
+        cols["micro_link_torque"] = link_torque_constant * cols["micro_current"]
+        return cols
 
     # --- internals ----------------------------------------------------------------------
     def _step_locked(

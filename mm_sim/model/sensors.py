@@ -35,8 +35,11 @@ class GaussianStream:
 
     def __init__(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
-        # ``draw`` is the iterator's C-level __next__: no Python frame per number
-        self.draw = itertools.chain.from_iterable(self._blocks()).__next__
+        # ``draw`` is the iterator's C-level __next__: no Python frame per number; ``draw4``
+        # the next four numbers of the same stream as a tuple, in one call
+        numbers = itertools.chain.from_iterable(self._blocks())
+        self.draw = numbers.__next__
+        self.draw4 = zip(numbers, numbers, numbers, numbers, strict=False).__next__
 
     def _blocks(self) -> Iterator[list[float]]:
         while True:
@@ -51,7 +54,8 @@ class JointSensors:
     def __init__(self, params: PlantParams, seed: int) -> None:
         sensors = params.sensors
         self._cpt = params.transmission.counts_per_turn
-        self._noise = GaussianStream(seed).draw
+        stream = GaussianStream(seed)
+        self._noise, self._noise4 = stream.draw, stream.draw4
         self._constants = tuple(  # (R, k_b, sigma_v, sigma_i) of the micro, then macro motor
             value
             for motor in (params.micro, params.macro)
@@ -62,6 +66,9 @@ class JointSensors:
                 sensors.current_noise_std,
             )
         )
+        # every channel noisy (the usual case): the period's four numbers in one draw
+        _, _, sv_m, si_m, _, _, sv_M, si_M = self._constants
+        self._all_noisy = min(sv_m, si_m, sv_M, si_M) > 0.0
         tau = sensors.velocity_filter_time_constant
         self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-params.control_period / tau)
         self._velocity: tuple[float, float] | None = None  # the filters' outputs
@@ -78,17 +85,24 @@ class JointSensors:
     ) -> MotorFeedback:
         """The sample for motor angles [rad], applied voltages [V] and true currents [A]."""
         R_m, kb_m, sv_m, si_m, R_M, kb_M, sv_M, si_M = self._constants
-        noise = self._noise
         w_m = (v_m - R_m * i_m) / kb_m
-        if sv_m > 0.0:
-            w_m += sv_m * noise()
-        if si_m > 0.0:
-            i_m += si_m * noise()
         w_M = (v_M - R_M * i_M) / kb_M
-        if sv_M > 0.0:
-            w_M += sv_M * noise()
-        if si_M > 0.0:
-            i_M += si_M * noise()
+        if self._all_noisy:  # the same numbers in the same order as the branches below
+            n_wm, n_im, n_wM, n_iM = self._noise4()
+            w_m += sv_m * n_wm
+            i_m += si_m * n_im
+            w_M += sv_M * n_wM
+            i_M += si_M * n_iM
+        else:
+            noise = self._noise
+            if sv_m > 0.0:
+                w_m += sv_m * noise()
+            if si_m > 0.0:
+                i_m += si_m * noise()
+            if sv_M > 0.0:
+                w_M += sv_M * noise()
+            if si_M > 0.0:
+                i_M += si_M * noise()
         if self._velocity is not None:  # the filters start at the first measurement
             f_m, f_M = self._velocity
             alpha = self._alpha
