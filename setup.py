@@ -17,6 +17,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/config/sweeps", glob("config/sweeps/*.yaml")),
     ],
     package_data={"mm_sim": ["py.typed"], "mm_control": ["py.typed"], "mm_msgs_py": ["py.typed"]},
     python_requires=">=3.10",
@@ -43,6 +44,8 @@ setup(
             "ros-rmw-fastrtps-cpp",
         ],
         "test": ["pytest", "ruff", "control>=0.10"],
+        # `mm_arm sweep --backend ray`: the cases as Ray tasks, locally or on a cluster
+        "ray": ["ray>=2.9"],
     },
     zip_safe=True,
     maintainer="mm_arm developers",

@@ -1,5 +1,5 @@
-"""The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- bags <-
-analysis <- cli, and the ROS-free rooms never import ROS.
+"""The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- design <-
+bags <- analysis <- sweeps <- cli, and the ROS-free rooms never import ROS.
 
 Every import statement of every module counts, also those inside functions (a lazy import is
 still a dependency). A second check imports each ROS-free module in a fresh interpreter and
@@ -30,12 +30,19 @@ ROOMS: dict[str, int] = {
     "mm_control.design": 5,  # design (linear analysis)
     "mm_control.bags": 6,  # bags
     "mm_control.analysis": 7,  # analysis
-    "mm_control.cli": 8,  # cli
+    "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
+    "mm_control.cli": 9,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,
     "mm_control": -1,
 }
-ROS_FREE = ("mm_sim.model", "mm_control.laws", "mm_control.analysis", "mm_control.design")
+ROS_FREE = (
+    "mm_sim.model",
+    "mm_control.laws",
+    "mm_control.analysis",
+    "mm_control.design",
+    "mm_control.sweeps",
+)
 ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajectory_msgs")
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
 ROS_FREE_MODULES = (
@@ -46,6 +53,7 @@ ROS_FREE_MODULES = (
     "mm_control.runs.closed_loop",
     "mm_control.runs.scenarios",
     "mm_control.runs.scenario_file",
+    "mm_control.runs.scenario_run",
     "mm_control.bags.reader",
 )
 

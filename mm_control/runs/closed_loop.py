@@ -3,7 +3,8 @@
 Per control period k, at t_k = k T (what the lockstep ROS graph does, without the transport):
 
     feedback_k = plant.feedback                      (counts, back-EMF velocity, current)
-    each controller: its MeasurementProcessor -> Measurement
+    the controllers' MeasurementProcessor -> Measurement (one for both: the two nodes'
+    processors see the same samples with the same configuration, so they measure the same)
     events due at t_k: payload changes (plant.set_payload_mass), new goals (replan)
     macro law gets the mass estimate the micro law published at t_{k-1} (one period late,
     as over the ``payload/mass_estimate`` topic), then V_m = micro.update, V_M = macro.update
@@ -20,17 +21,22 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol
 
 import numpy as np
 
 from mm_control.laws.measurement import Measurement, MeasurementConfig, MeasurementProcessor
 from mm_control.laws.planner import CubicPlan, PlannerLimits, ViaPoint, replan
+from mm_control.laws.tracking import TrackingController, TrackingState
 from mm_msgs_py import metrics
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
+from mm_msgs_py.units import Transmission
 from mm_sim.model.plant import JointPlant
+
+_TS = {f.name: i for i, f in enumerate(fields(TrackingState))}  # column of each field
 
 
 class MicroLaw(Protocol):
@@ -198,17 +204,28 @@ def run_closed_loop(
     goals: Sequence[tuple[float, Sequence[ViaPoint]]] = (),
     limits: PlannerLimits | None = None,
     observer: Callable[[LoopStep], None] | None = None,
+    transmission: Transmission | None = None,
 ) -> ClosedLoopResult:
     """Run ``duration`` seconds at the plant's period; return the recorded arrays.
 
     ``observer`` (optional) is called once per period with that period's ``LoopStep``.
+    ``transmission``: what the controllers convert counts with (default: the plant's; the
+    controller nodes use their own ``counts_per_turn`` and the nominal gearing).
+
+    The loop body is the hot path of every sweep (one pass per period, ~10^4 per case): bound
+    methods and constants are hoisted; each sample is recorded as the plant's ``truth_sample``
+    and, for the tracking law, its ``state_values`` (no GroundTruth or state object is built
+    unless an observer wants them), appended to flat buffers of doubles that the arrays view
+    at the end; and both controllers share one measurement (the two nodes' processors see
+    the same samples with the same configuration, so their measurements are equal: computing
+    it once gives the same numbers).
     """
     wall0 = time.perf_counter()
     p = plant.params
     dt = plant.period
     n_steps = round(duration / dt) + 1
-    proc_micro = MeasurementProcessor(measurement, p.transmission)
-    proc_macro = MeasurementProcessor(measurement, p.transmission)
+    processor = MeasurementProcessor(measurement, transmission or p.transmission)
+    measure = processor.update
     macro_plan = getattr(macro, "set_plan", None)  # the linear tracking schemes follow it too
     micro.set_plan(plan)
     if macro_plan is not None:
@@ -219,60 +236,70 @@ def run_closed_loop(
     pending_goals = sorted(goals, key=lambda g: g[0])
     lk = p.link
     balance_gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
-    rec = np.zeros((n_steps, 16))
-    amp_rec = np.zeros((n_steps, 4))  # applied V_m, V_M (period ending at k); current limits
     published_mass = micro.mass_estimate
-    sliding = np.zeros(n_steps)
-    estimator_signal = np.zeros(n_steps)
+    # the tracking law keeps its state as the tuple ``state_values`` (TrackingState's fields,
+    # phi_d among them: the plan it was given, sampled at t): recorded as it is, no state
+    # object built; another law's state is read field by field
+    tracking = isinstance(micro, TrackingController)
+    # the published estimate: micro.mass_estimate, for the tracking law its estimator's (read
+    # as an attribute: a property is a Python call)
+    estimator = micro.estimator if tracking else None
+    micro_update, macro_update = micro.update, macro.update
+    set_mass_estimate = macro.set_mass_estimate
+    step = plant.step
+    # rows of doubles, appended flat: no tuple survives a period (nothing for the garbage
+    # collector to scan, which it would every few hundred periods) and the arrays at the end
+    # are views of these buffers (no conversion of 10^4 tuples)
+    truth = array("d")  # plant.truth_sample per period
+    laws = array("d")  # (published m_hat, V_m, V_M)
+    states = array("d")  # tracking: state_values; else (phi_d, s, signal)
+    keep_truth, keep_laws, keep_state = truth.extend, laws.extend, states.extend
+    nan = math.nan
+    # the next event's time (inf: none left); events are due within 1e-9 s of a sample
+    next_event = min(
+        pending_payload[0][0] if pending_payload else math.inf,
+        pending_goals[0][0] if pending_goals else math.inf,
+    )
+    last = n_steps - 1
+    step0 = plant.step_index  # plant time = step index x period, as the plant counts it
     for k in range(n_steps):
-        t = plant.time
+        t = (step0 + k) * dt  # = plant.time (step index x period): one step per period
         fb = plant.feedback
-        gt = plant.ground_truth
-        while pending_payload and pending_payload[0][0] <= t + 1e-9:
-            plant.set_payload_mass(pending_payload.pop(0)[1])
-        new_plan, goal = (plan, None) if k == 0 else (None, None)
-        while pending_goals and pending_goals[0][0] <= t + 1e-9:
-            goal = tuple(pending_goals.pop(0)[1])
-            current_plan = replan(current_plan, t, goal, limits)
-            micro.set_plan(current_plan)
-            if macro_plan is not None:
-                macro_plan(current_plan)
-            new_plan = current_plan
-            plans.append((t, current_plan))
-        m_micro = proc_micro.update(t, dt, fb)
-        m_macro = proc_macro.update(t, dt, fb)
-        macro.set_mass_estimate(published_mass)
-        v_m = micro.update(t, dt, m_micro)
-        v_M = macro.update(t, dt, m_macro)
-        published_mass = micro.mass_estimate
-        state = getattr(micro, "state", None)
-        sliding[k] = getattr(state, "sliding", math.nan)
-        estimator_signal[k] = getattr(state, "estimator_signal", math.nan)
-        ki, kI = p.micro.torque_constant, p.macro.torque_constant
-        rec[k] = (
-            t,
-            gt.link_angle,
-            current_plan.sample(t).pos,
-            gt.nut_position,
-            published_mass * balance_gain,
-            published_mass,
-            gt.payload_mass,
-            v_m,
-            v_M,
-            gt.micro_current,
-            gt.macro_current,
-            gt.micro_rate,
-            gt.macro_rate,
-            ki * gt.micro_current,
-            kI * gt.macro_current,
-            gt.nut_rate,
-        )
-        amp_rec[k] = (
-            gt.micro_voltage_applied,
-            gt.macro_voltage_applied,
-            gt.micro_current_limit,
-            gt.macro_current_limit,
-        )
+        keep_truth(plant.truth_sample)  # (the GroundTruth itself only for an observer)
+        gt = plant.ground_truth if observer is not None else None  # before the events
+        goal = None
+        if t + 1e-9 >= next_event:
+            while pending_payload and pending_payload[0][0] <= t + 1e-9:
+                plant.set_payload_mass(pending_payload.pop(0)[1])
+            while pending_goals and pending_goals[0][0] <= t + 1e-9:
+                goal = tuple(pending_goals.pop(0)[1])
+                current_plan = replan(current_plan, t, goal, limits)
+                micro.set_plan(current_plan)
+                if macro_plan is not None:
+                    macro_plan(current_plan)
+                plans.append((t, current_plan))
+            next_event = min(
+                pending_payload[0][0] if pending_payload else math.inf,
+                pending_goals[0][0] if pending_goals else math.inf,
+            )
+        m = measure(t, dt, fb)
+        set_mass_estimate(published_mass)
+        v_m = micro_update(t, dt, m)
+        v_M = macro_update(t, dt, m)
+        if tracking:
+            published_mass = estimator.mass_estimate
+            keep_state(micro.state_values)
+        else:
+            published_mass = micro.mass_estimate
+            state = getattr(micro, "state", None)
+            keep_state(
+                (
+                    current_plan.sample(t).pos,
+                    getattr(state, "sliding", nan),
+                    getattr(state, "estimator_signal", nan),
+                )
+            )
+        keep_laws((published_mass, v_m, v_M))
         if observer is not None:
             observer(
                 LoopStep(
@@ -283,35 +310,47 @@ def run_closed_loop(
                     v_m,
                     v_M,
                     published_mass,
-                    state,
+                    getattr(micro, "state", None),
                     getattr(macro, "state", None),
-                    new_plan,
+                    current_plan if goal is not None else plan if k == 0 else None,
                     goal,
                     plant,
                 )
             )
-        if k < n_steps - 1:
-            plant.step(v_m, v_M)
+        if k < last:
+            step(v_m, v_M)
+    g = plant.truth_columns(np.frombuffer(truth).reshape(n_steps, -1))
+    law = np.frombuffer(laws).reshape(n_steps, -1)
+    st = np.frombuffer(states).reshape(n_steps, -1)
+    phi_d, sliding, signal = (_TS[f] for f in ("reference", "sliding", "estimator_signal"))
+    if not tracking:
+        phi_d, sliding, signal = 0, 1, 2
+    ki, kI = p.micro.torque_constant, p.macro.torque_constant
+    currents = np.column_stack((g["micro_current"], g["macro_current"]))
     return ClosedLoopResult(
-        t=rec[:, 0],
-        phi=rec[:, 1],
-        phi_d=rec[:, 2],
-        a=rec[:, 3],
-        a_balance_of_estimate=rec[:, 4],
-        m_hat=rec[:, 5],
-        m_true=rec[:, 6],
-        voltages=rec[:, 7:9],
-        currents=rec[:, 9:11],
-        speeds=rec[:, 11:13],
-        torques=rec[:, 13:15],
-        nut_speed=rec[:, 15],
+        t=(np.arange(n_steps) + step0) * dt,
+        phi=g["link_angle"],
+        phi_d=st[:, phi_d],
+        a=g["nut_position"],
+        a_balance_of_estimate=law[:, 0] * balance_gain,
+        m_hat=law[:, 0],
+        m_true=g["payload_mass"],
+        voltages=law[:, 1:3],
+        currents=currents,
+        speeds=np.column_stack((g["micro_rate"], g["macro_rate"])),
+        torques=currents * np.array([ki, kI]),
+        nut_speed=g["nut_rate"],
         **hardware_limits(plant),
         wall_time=time.perf_counter() - wall0,
         extras={
-            "sliding": sliding,
-            "estimator_signal": estimator_signal,
-            "applied_voltages": amp_rec[:, 0:2],
-            "current_limits": amp_rec[:, 2:4],
+            "sliding": st[:, sliding],
+            "estimator_signal": st[:, signal],
+            "applied_voltages": np.column_stack(
+                (g["micro_voltage_applied"], g["macro_voltage_applied"])
+            ),
+            "current_limits": np.column_stack(
+                (g["micro_current_limit"], g["macro_current_limit"])
+            ),
         },
         plans=plans,
     )

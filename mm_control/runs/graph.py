@@ -29,6 +29,7 @@ from mm_control.nodes.balancing_node import BalancingNode
 from mm_control.nodes.planner_node import PlannerNode
 from mm_control.nodes.tracking_node import TrackingNode
 from mm_control.runs.closed_loop import ClosedLoopResult, hardware_limits
+from mm_control.runs.scenario_run import GOAL_LEAD, plant_values
 from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
 from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp, stamp_to_ns
@@ -36,7 +37,6 @@ from mm_msgs_py.qos import qos_for
 from mm_sim.model.plant import JointPlant
 from mm_sim.node.plant_node import PlantNode
 
-GOAL_LEAD = 0.05  # s of plant time between sending a goal and its start
 PUMP_PERIOD = 0.02  # s wall between reads of a pumped node (the recorder's queues hold 1 s)
 EXECUTORS = ("events", "single")
 TRACKING_ROW = ("reference", "mass_estimate")  # the tracking ~/state signals a run keeps
@@ -89,15 +89,10 @@ class LockstepGraph:
         extra_nodes: Sequence[Node] = (),
     ) -> None:
         self.scenario = scenario
-        init = scenario.initial
+        # (the same values as the ROS-free scenario_run.run_spec gives the model)
         plant_params = {
-            "payload_mass": init.payload_mass,
-            "initial_link_angle": init.link_angle,
-            "initial_nut_position": init.nut_position,
-            "duration": scenario.duration,
-            "seed": seed,
             "peer_timeout": 30.0,
-            **(plant_overrides or {}),
+            **plant_values(scenario, seed, plant_overrides or {}),
         }
         cli = ["--ros-args", "--params-file", params_file] if params_file else None
         sim_time = [Parameter("use_sim_time", value=True)]
