@@ -2,7 +2,10 @@
 # mm_balancing_controller (a test keeps this file equal to
 # mm_control.laws.controller_config.default_config()).
 # Feedback linearization (micro Kp 2500, Kd 100; macro Kp 400, Kd 40 behind a 20 rad/s nut
-# reference filter) with least-squares payload estimation (200/(s+200), 0.2 s forgetting).
+# reference filter) with least-squares payload estimation (200/(s+200), 0.2 s forgetting,
+# P(0) = 100) of the effective payload, bounded to 0.1..3 kg: wider than the 0.35..2 kg
+# payloads, since on an arm whose spring or link differ from the model the estimate absorbs
+# the difference and the nut still goes to the true balance point (docs/controllers.md).
 #   ros2 run mm_arm mm_tracking_controller --ros-args --params-file config/controllers.yaml
 # "/**" applies the section to both controller nodes, in any namespace.
 /**:
@@ -27,15 +30,15 @@
         filtered: true
     estimator:
       kind: least_squares
-      mass_min: 0.35
-      mass_max: 2.0
+      mass_min: 0.1
+      mass_max: 3.0
       sm_filter_bandwidth: 10.0
       sm_switching_amplitude: 1.65
       sm_boundary_layer: 0.0
       sm_relay: centred
       ls_filter_bandwidth: 200.0
-      ls_initial_covariance: 10.0
-      ls_max_covariance: 10.0
+      ls_initial_covariance: 100.0
+      ls_max_covariance: 100.0
       ls_forgetting_time: 0.2
       ls_reset_threshold: 1.0
       ls_velocity_lag: 0.002

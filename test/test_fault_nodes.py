@@ -122,7 +122,11 @@ def test_a_stuck_micro_motor_mid_move_brings_a_controlled_stop_that_holds(tmp_pa
     # stuck: the estimator's model does not hold), so the balance point does not wander
     stopped = r.t > t_trip + 0.002
     assert np.ptp(r.m_hat[stopped]) == 0.0
-    assert r.m_hat[stopped][0] == pytest.approx(2.0, abs=0.05)  # (the true payload)
+    # (what it is frozen at is no payload: a seized rotor answers no torque, so within 20 ms
+    # of the seizure the estimate runs to a bound of the estimator -- it read 2.0 kg, the
+    # true payload, only while the upper bound was 2 kg)
+    assert r.m_hat[stopped][0] in (0.1, 3.0)
+    assert np.all(r.m_hat[(r.t > 0.1) & (r.t < 0.4)] == pytest.approx(2.0, abs=0.05))
 
 
 def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):

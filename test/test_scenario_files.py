@@ -67,9 +67,9 @@ BASE = "duration: 5.0\nplant: {payload_mass: 2.0}\n"
             "duration: 5.0\ncontroller: {tracking.gains.kp: -5.0}\n",
             "tracking.gains.*: AxisGains.kp = -5.0",
         ),
-        (  # a known 3 kg payload outside the estimate's default bounds: said, not clamped
-            "duration: 5.0\ncontroller: {estimator.kind: none, initial_mass_estimate: 3.0}\n",
-            "initial_mass_estimate = 3.0 kg is outside estimator.mass_min..mass_max",
+        (  # a known 3.5 kg payload outside the estimate's default bounds: said, not clamped
+            "duration: 5.0\ncontroller: {estimator.kind: none, initial_mass_estimate: 3.5}\n",
+            "initial_mass_estimate = 3.5 kg is outside estimator.mass_min..mass_max",
         ),
         (
             "duration: 5.0\nvariants:\n  - {name: b, controller: {estimator.kind: magic}}\n",

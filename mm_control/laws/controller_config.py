@@ -30,10 +30,18 @@ follows its filtered reference.
 ``default_config()``: our tuning. Feedback linearization with a stiffer micro loop
 (K_p = 2500, K_d = 100: double pole at -50 rad/s) and least-squares estimation (H(s) =
 200/(s+200), forgetting 0.2 s, covariance reset when |eps_f| > 1 V: at the start and at a pick
-or place; in tracking and holding |eps_f| stays below 0.4 V),
+or place; in tracking and holding |eps_f| stays below 0.4 V; P(0) = P_max = 100 kg^2/(V^2 s),
+so the first 30 ms of a move learn the payload: holding, the forgetting keeps P near
+1/(W^2 T_f), far below the ceiling, so the estimate is no noisier at rest),
 and a macro loop K_p = 400, K_d = 40 (-20 rad/s) behind a 20 rad/s, 0.3 m/s, 3 m/s^2 reference
 filter: the 0.152 m nut travel from the 0.35 kg to the 2 kg balance point takes about 0.65 s
 at up to 0.3 m/s (22 V of back-EMF at that speed: the macro command peaks at 22.6 V of 27.5 V).
+Its estimate is bounded to 0.1..3 kg, wider than the payloads (0.35..2 kg), because on the real
+arm it estimates the effective payload: with the controllers on the nominal model, a spring k
+and a link length l off by factors (k/k_nom, l/l_nom) make the micro row see
+m_eff = m (l/l_nom)(k_nom/k) (2.33 kg for 2 kg with k -10 %, l +5 %), and the nut target
+m_eff g l_nom/(k_nom r) is then the true balance point m g l/(k r). Clamped at 2 kg, the nut
+ended 30 mm short of it (``config/scenarios/mismatch.yaml``, docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -62,6 +70,18 @@ from mm_msgs_py.validation import ParameterError, Validated, quantity
 from mm_sim.model.params import PlantParams
 
 LAWS = ("feedback_linearization", "linear")
+# our estimator (see the module docstring): least squares, P(0) = P_max = 100, the effective
+# payload in 0.1..3 kg (``EstimatorConfig()`` itself keeps the report's 0.35..2 kg, P = 10)
+DEFAULT_ESTIMATOR = EstimatorConfig(
+    kind="least_squares",
+    mass_min=0.1,
+    mass_max=3.0,
+    ls_filter_bandwidth=200.0,
+    ls_initial_covariance=100.0,
+    ls_max_covariance=100.0,
+    ls_forgetting_time=0.2,
+    ls_reset_threshold=1.0,
+)
 
 
 @dataclass(frozen=True)
@@ -73,7 +93,7 @@ class ControllerConfig(Validated):
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     balancing: BalancingConfig = field(default_factory=BalancingConfig)
     linear: LinearSchemeGains | None = None  # None: table 3-4's gains for ``scheme``
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    estimator: EstimatorConfig = field(default_factory=lambda: DEFAULT_ESTIMATOR)
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     initial_mass_estimate: float = quantity(0.35, "kg", 0.0, 10.0, "m_hat before any estimate")
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
@@ -137,12 +157,7 @@ def default_config() -> ControllerConfig:
             gains=AxisGains(kp=400.0, kd=40.0, lam=0.0),
             reference=BalanceReferenceConfig(bandwidth=20.0, max_speed=0.3, max_accel=3.0),
         ),
-        estimator=EstimatorConfig(
-            kind="least_squares",
-            ls_filter_bandwidth=200.0,
-            ls_forgetting_time=0.2,
-            ls_reset_threshold=1.0,
-        ),
+        estimator=DEFAULT_ESTIMATOR,
     )
 
 
