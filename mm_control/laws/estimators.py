@@ -136,9 +136,9 @@ class PayloadEstimator:
     arguments: the laws' hot path, no ``EstimatorInput`` built): while ``frozen`` (set by the
     node while its safety supervisor has stopped the arm: with a motor stuck or an amplifier
     off the regressor's model does not hold, and an estimate drifting then would move the
-    balance point) the estimate stays where it was. A subclass implements ``update``, or
-    ``update_values`` (``update`` with the sample's fields as arguments) and ``update`` in
-    terms of it, as the estimators here do: one code path."""
+    balance point) the estimate stays where it was. A subclass implements ``update_values``
+    (``update`` with the sample's fields as arguments); ``update`` is in terms of it: one code
+    path."""
 
     def __init__(self, config: EstimatorConfig, model: VoltageModel, initial_mass: float) -> None:
         self.config = config
@@ -168,8 +168,9 @@ class PayloadEstimator:
         return self.update_values(t, dt, measurement, applied_voltage, sliding, reference_accel)
 
     def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
-        del t, dt, sample
-        return self.mass_estimate
+        """``update_values`` of the sample's fields (the one code path: subclasses implement
+        ``update_values``)."""
+        return self.update_values(t, dt, *sample)
 
     def update_values(
         self,
@@ -180,26 +181,13 @@ class PayloadEstimator:
         sliding: float,
         reference_accel: float,
     ) -> float:
-        """``update`` of ``EstimatorInput(measurement, applied_voltage, sliding,
-        reference_accel)``."""
-        return self.update(
-            t, dt, EstimatorInput(measurement, applied_voltage, sliding, reference_accel)
-        )
+        """The new estimate; the base keeps it where it is."""
+        del t, dt, measurement, applied_voltage, sliding, reference_accel
+        return self.mass_estimate
 
 
 class FixedEstimator(PayloadEstimator):
-    """``none``: m_hat = the initial estimate."""
-
-    def update_values(
-        self,
-        t: float,
-        dt: float,
-        measurement: Measurement,
-        applied_voltage: float,
-        sliding: float,
-        reference_accel: float,
-    ) -> float:
-        return self.mass_estimate
+    """``none``: m_hat = the initial estimate (the base's ``update_values``)."""
 
 
 class SlidingModeEstimator(PayloadEstimator):
@@ -210,9 +198,6 @@ class SlidingModeEstimator(PayloadEstimator):
         self._bounds_relay = config.sm_relay == "bounds"
         self._dt = math.nan  # the period the cached filter gain is for (nan: none yet)
         self._gain = 0.0
-
-    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
-        return self.update_values(t, dt, *sample)
 
     def update_values(
         self,
@@ -293,9 +278,6 @@ class LeastSquaresEstimator(PayloadEstimator):
             1.0 - math.exp(-self.config.ls_filter_bandwidth * dt),
             math.exp(-dt / forgetting) if forgetting > 0.0 else 1.0,
         )
-
-    def update(self, t: float, dt: float, sample: EstimatorInput) -> float:
-        return self.update_values(t, dt, *sample)
 
     def update_values(
         self,
