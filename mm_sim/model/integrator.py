@@ -39,14 +39,19 @@ So, per step and motor, A holds about the slope at the start: none while the slo
 step is below ``STUCK_SLOPE`` (sliding: the friction explicit, so a constant +-tau_c costs no
 accuracy), else 2^l d, between one and two times the slope there (a stuck or creeping motor:
 stable, and the slope mismatch small enough for the explicit remainder to converge). Each
-level is another constant A, so the matrix cache and block structure hold. Where the rate
-passes through the band |w| ~ omega_eps within a step, the step is halved (dyadic substeps,
-cached matrices per size) until an error estimate (``_etd2_friction``) is below
-``FRICTION_TOLERANCE``: the crossing, a breakaway or a stick is resolved in time, while a
-sliding or a stuck motor costs one step. This holds phi within 2e-7 rad of a DOP853 reference
-over 2 s of varied voltages, at omega_eps from 1 down to 0.001 rad/s. With tau_c = 0 on both
-motors the frictionless ``_etd2`` runs, bit for bit as before and at the same cost (the choice
-is made once, in ``__init__``).
+level is another constant A, so the matrix cache and block structure hold; an implicit or
+Rosenbrock treatment (A linearized at each step's own slope) would need new matrix
+exponentials every step, and uniform substeps thousands per period at small omega_eps. Where
+a rate passes through the band |w| ~ omega_eps within a step, the step is halved (dyadic
+substeps, cached matrices per size) until an error estimate (``_etd2_friction``) is below
+``FRICTION_TOLERANCE``: a crossing, a breakaway or a stick is resolved in time, while a
+sliding or a stuck motor costs one step. This holds phi within 3e-7 rad of a DOP853 reference
+over 2 s of varied voltages, at omega_eps from 1 down to 0.001 rad/s and tau_c up to 60 mN m
+(``test/test_friction.py``). The price: a friction step costs about 2.4 frictionless ones, and
+a rate crossing the band about 2 per halving (to 12 halvings when omega_eps is small): at
+0.5 / 3 mN m and omega_eps = 1 rad/s 2-3 steps per period, under heavy stick-slip about 8-10.
+With tau_c = 0 on both motors the frictionless ``_etd2`` runs, bit for bit as before and at the
+same cost (the choice is made once, in ``__init__``).
 """
 
 from __future__ import annotations
@@ -190,15 +195,6 @@ def _level(slope_h: float, sech2: float) -> int | None:
     return min(math.frexp(sech2)[1], 0)
 
 
-def _hump_error(weight: float, slope: float, turn: float) -> float:
-    """ETD2's error from a rate that is not linear in time over the step, through the explicit
-    friction's slope N_f' (``slope``): the Hermite cubic with end changes d0 = h w'(0),
-    d1 = h w'(h) departs from the chord by turn / 12 on average, turn = d0 - d1; the
-    corrector's weight (T phi_2(AT) on the rate: about T / 2, less where A is stiff) turns
-    that into a rate."""
-    return 2.0 * abs(weight) * slope * abs(turn) / 12.0
-
-
 def _may_dip(w0: float, w1: float, d0: float, d1: float, band: float) -> bool:
     """Whether a rate going from w0 to w1 over a step, with changes d0 = h w'(0) and
     d1 = h w'(h) at its ends, may come within ``band`` of 0 inside the step though neither
@@ -279,6 +275,7 @@ class ExponentialIntegrator:
             ma.coulomb_friction / (ma.friction_smoothing_speed * JM),
         )
         self._cache.clear()
+        self._friction_cache: dict[tuple, _StepMatrices] = {}  # by (h, modes, levels)
         self._last_key: tuple[float, tuple[int, int]] | None = None
         self._last_mats: _StepMatrices | None = None
 
@@ -480,7 +477,10 @@ class ExponentialIntegrator:
           - inf when the friction's slope at the end is far from the one A holds (a stiff step
             that should end off the band, as a breakaway, moves too little to show curvature);
           - ETD2's error from a rate not linear in time (a hump or a turn inside the step, as
-            after a change of the current) through the explicit part's slope (``_hump_error``);
+            after a change of the current) through the explicit part's slope: the Hermite
+            cubic with end changes d0 = h w'(0), d1 = h w'(h) departs from the chord by
+            (d0 - d1) / 12 on average, and T phi_2(AT) (about T / 2; less where A is stiff)
+            turns that into a rate;
           - inf when a sliding motor's rate may dip into the band inside the step (|w| falls,
             then rises again), which neither end shows.
         """
@@ -495,11 +495,26 @@ class ExponentialIntegrator:
         tanh = math.tanh
         u_m, u_M = bd * e_m, td * e_M
         th_m, th_M = tanh(u_m), tanh(u_M)
-        l_m = _level(slope_m * h, 1.0 - th_m * th_m)
-        l_M = _level(slope_M * h, 1.0 - th_M * th_M)
-        k_m = 0.0 if l_m is None else math.ldexp(1.0, l_m)  # the share of d that A holds
-        k_M = 0.0 if l_M is None else math.ldexp(1.0, l_M)
-        mats = self._matrices(h, modes[0], modes[1], (l_m, l_M))
+        sech2_m, sech2_M = 1.0 - th_m * th_m, 1.0 - th_M * th_M
+        # the friction levels (``_level``, written out: this is the hot path with friction);
+        # k: the share of d that A holds
+        if slope_m * h * sech2_m > STUCK_SLOPE:
+            l_m = min(math.frexp(sech2_m)[1], 0)
+            k_m = math.ldexp(1.0, l_m)
+        else:
+            l_m, k_m = None, 0.0
+        if slope_M * h * sech2_M > STUCK_SLOPE:
+            l_M = min(math.frexp(sech2_M)[1], 0)
+            k_M = math.ldexp(1.0, l_M)
+        else:
+            l_M, k_M = None, 0.0
+        key = (h, modes[0], modes[1], l_m, l_M)
+        mats = self._friction_cache.get(key)
+        if mats is None:
+            if len(self._friction_cache) >= CACHE_LIMIT:
+                self._friction_cache.clear()
+            mats = self._matrices(h, modes[0], modes[1], (l_m, l_M))
+            self._friction_cache[key] = mats
         n_m = a_m * (k_m * u_m - th_m)
         n_M = a_M * (k_M * u_M - th_M)
         s_phi = b / kg
@@ -546,42 +561,51 @@ class ExponentialIntegrator:
             x_new = [xb, xbd, xt, xtd, xim, xiM]
         # the error estimate, per motor with friction (the docstring's three parts)
         error = 0.0
-        (g0, g1, g2, g3, g4), (p0, p1, p2, p3) = mats.accel
         if a_m:
-            sech2_0 = 1.0 - th_m * th_m
             th = tanh(xbd * e_m)
             sech2 = 1.0 - th * th
             held, end = k_m * slope_m * h, sech2 * slope_m * h
             if end > 2.0 * held + STUCK_SLOPE or held > 4.0 * end + STUCK_SLOPE:
                 return x_new, math.inf  # the end's slope: over twice or under 1/4 A's
             # curvature: the corrector's share of f - N_f'(w_n) (w_p - w_n)
-            error = abs(ew * (f_w - slope_m * (k_m - sech2_0) * (xbd_p - bd)))
-            # hump: h (w'(0) - w'(h)) from the A row, c at the end differing by its friction
+            error = abs(ew * (f_w - slope_m * (k_m - sech2_m) * (xbd_p - bd)))
+            # hump: the turn h (w'(0) - w'(h)) from A's rate row (c at the end differs by its
+            # friction only), through the larger explicit slope at the two ends
+            (g0, g1, g2, g3, g4), _ = mats.accel
             f_end = a_m * (k_m * xbd * e_m - th) - n_m
-            dd = g0 * (b - xb) + g1 * (bd - xbd) + g2 * (im - xim) + s * g4 * (t - xt) - f_end
-            slope = slope_m * max(abs(k_m - sech2_0), abs(k_m - sech2))
-            error = max(error, _hump_error(ew, slope, h * dd))
+            turn = h * (
+                g0 * (b - xb) + g1 * (bd - xbd) + g2 * (im - xim) + s * g4 * (t - xt) - f_end
+            )
+            slope = slope_m * max(abs(k_m - sech2_m), abs(k_m - sech2))
+            hump = abs(ew) * slope * abs(turn) / 6.0
+            if hump > error:
+                error = hump
+            # dip: only a sliding rate whose turn could bring it from its ends into the band
             band = DIP_BAND / e_m
-            if l_m is None and bd * xbd > 0.0 and min(abs(bd), abs(xbd)) > band:
+            if l_m is None and bd * xbd > 0.0 and min(abs(bd), abs(xbd)) - abs(turn) < band:
                 d_0 = h * (g0 * b + g1 * bd + g2 * im + g3 * v_m + s * g4 * t + c_w)
-                if _may_dip(bd, xbd, d_0, d_0 - h * dd, band):
+                if _may_dip(bd, xbd, d_0, d_0 - turn, band):
                     return x_new, math.inf
         if a_M:
-            sech2_0 = 1.0 - th_M * th_M
             th = tanh(xtd * e_M)
             sech2 = 1.0 - th * th
             held, end = k_M * slope_M * h, sech2 * slope_M * h
             if end > 2.0 * held + STUCK_SLOPE or held > 4.0 * end + STUCK_SLOPE:
                 return x_new, math.inf
-            error = max(error, abs(do * (f_o - slope_M * (k_M - sech2_0) * (xtd_p - td))))
+            curvature = abs(do * (f_o - slope_M * (k_M - sech2_M) * (xtd_p - td)))
+            if curvature > error:
+                error = curvature
+            _, (p0, p1, p2, p3) = mats.accel
             f_end = a_M * (k_M * xtd * e_M - th) - n_M
-            dd = p0 * (t - xt) + p1 * (td - xtd) + p2 * (iM - xiM) - f_end
-            slope = slope_M * max(abs(k_M - sech2_0), abs(k_M - sech2))
-            error = max(error, _hump_error(do, slope, h * dd))
+            turn = h * (p0 * (t - xt) + p1 * (td - xtd) + p2 * (iM - xiM) - f_end)
+            slope = slope_M * max(abs(k_M - sech2_M), abs(k_M - sech2))
+            hump = abs(do) * slope * abs(turn) / 6.0
+            if hump > error:
+                error = hump
             band = DIP_BAND / e_M
-            if l_M is None and td * xtd > 0.0 and min(abs(td), abs(xtd)) > band:
+            if l_M is None and td * xtd > 0.0 and min(abs(td), abs(xtd)) - abs(turn) < band:
                 d_0 = h * (p0 * t + p1 * td + p2 * iM + p3 * v_M + c_o)
-                if _may_dip(td, xtd, d_0, d_0 - h * dd, band):
+                if _may_dip(td, xtd, d_0, d_0 - turn, band):
                     return x_new, math.inf
         return x_new, error
 
