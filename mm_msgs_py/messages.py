@@ -28,6 +28,7 @@ import struct
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+from mm_msgs_py.cdr import JointStateCdr
 from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
 
 FEEDBACK_NAMES = (MICRO_MOTOR, MACRO_MOTOR)
@@ -40,6 +41,10 @@ GROUND_TRUTH_NAMES = (
     "micro_amplifier",
     "macro_amplifier",
 )
+
+
+FEEDBACK_CDR = JointStateCdr(FEEDBACK_NAMES, 2, 2, 2)
+GROUND_TRUTH_CDR = JointStateCdr(GROUND_TRUTH_NAMES, 7, 7, 7)
 
 
 class MessageFormatError(ValueError):
@@ -118,6 +123,10 @@ class MotorFeedback(NamedTuple):
         msg.effort = [float(self.micro_current), float(self.macro_current)]
         return msg
 
+    def to_cdr(self, stamp_ns: int) -> bytes:
+        """The CDR bytes of ``to_msg()`` with the stamp ``stamp_ns`` (what the plant sends)."""
+        return FEEDBACK_CDR.encode(stamp_ns, self[1:])
+
     @classmethod
     def from_msg(cls, msg: Any) -> MotorFeedback:
         _check_names(msg, FEEDBACK_NAMES)
@@ -130,6 +139,14 @@ class MotorFeedback(NamedTuple):
             micro_current=float(msg.effort[0]),
             macro_current=float(msg.effort[1]),
         )
+
+
+class StateSignals(NamedTuple):
+    """One ``~/state`` of a controller: the sample answered, the signal names, their values."""
+
+    stamp_ns: int
+    names: tuple[str, ...]
+    values: tuple[float, ...]
 
 
 class GroundTruth(NamedTuple):
@@ -161,7 +178,17 @@ class GroundTruth(NamedTuple):
         ns_to_stamp(self.stamp_ns, msg.header.stamp)
         if len(msg.name) != len(GROUND_TRUTH_NAMES):  # a reused message keeps its names
             msg.name = list(GROUND_TRUTH_NAMES)
-        msg.position = [
+        msg.position, msg.velocity, msg.effort = self._arrays()
+        return msg
+
+    def to_cdr(self, stamp_ns: int) -> bytes:
+        """The CDR bytes of ``to_msg()`` with the stamp ``stamp_ns`` (what the plant sends)."""
+        position, velocity, effort = self._arrays()
+        return GROUND_TRUTH_CDR.encode(stamp_ns, position + velocity + effort)
+
+    def _arrays(self) -> tuple[list[float], list[float], list[float]]:
+        """(position, velocity, effort) in the order of the module docstring's table."""
+        position = [
             self.link_angle,
             self.nut_position,
             self.micro_angle,
@@ -170,7 +197,7 @@ class GroundTruth(NamedTuple):
             self.micro_voltage_applied,
             self.macro_voltage_applied,
         ]
-        msg.velocity = [
+        velocity = [
             self.link_rate,
             self.nut_rate,
             self.micro_rate,
@@ -179,7 +206,7 @@ class GroundTruth(NamedTuple):
             self.micro_voltage_command,
             self.macro_voltage_command,
         ]
-        msg.effort = [
+        effort = [
             self.micro_link_torque,
             self.spring_force_on_nut,
             self.micro_current,
@@ -188,7 +215,7 @@ class GroundTruth(NamedTuple):
             self.micro_current_limit,
             self.macro_current_limit,
         ]
-        return msg
+        return position, velocity, effort
 
     @classmethod
     def from_msg(cls, msg: Any) -> GroundTruth:

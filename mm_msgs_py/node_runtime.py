@@ -11,10 +11,13 @@ and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_clean
 from __future__ import annotations
 
 import gc
+import inspect
 import json
+import math
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -33,6 +36,50 @@ def published_counts_in(text: str) -> dict[str, int] | None:
     it printed none): what soak tests and tests compare with a recording."""
     lines = [line for line in text.splitlines() if line.startswith(PUBLISHED + " ")]
     return json.loads(lines[-1][len(PUBLISHED) + 1 :]) if lines else None
+
+
+class LogThrottle:
+    """At most one log line per ``period`` seconds (monotonic), decided without rclpy.
+
+        if self._late_log.due():
+            self.get_logger().warning("feedback late")
+
+    rclpy's own ``throttle_duration_sec`` identifies its caller (``inspect.getframeinfo``, a
+    ``realpath`` and ``stat`` of the source file) on every call, even one it then suppresses:
+    about 0.4 ms here, 40 % of a 1 kHz period, paid on every late sample exactly when the
+    loop is already behind. ``due()`` costs a clock read; ``suppressed`` counts the lines not
+    logged since the last one, so the next one can say how many there were.
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.suppressed = 0
+        self._next = -math.inf
+
+    def due(self) -> bool:
+        now = time.monotonic()
+        if now < self._next:
+            self.suppressed += 1
+            return False
+        self._next = now + self.period
+        return True
+
+    def and_more(self) -> str:
+        """`` (and N more)`` for the lines suppressed since the last one ('' if none); resets."""
+        n, self.suppressed = self.suppressed, 0
+        return f" (and {n} more since the last)" if n else ""
+
+
+def without_timer_info(callback: Callable[[], Any]) -> Callable[[], None]:
+    """``callback`` for ``create_timer`` with its signature declared up front: the
+    EventsExecutor calls ``inspect.signature`` on a timer's callback every time it fires (to
+    look for a ``TimerInfo`` parameter), 24 us for a bound method, 3 us for this."""
+
+    def fire() -> None:
+        callback()
+
+    fire.__signature__ = inspect.Signature()  # type: ignore[attr-defined]
+    return fire
 
 
 class PeerTimeoutError(RuntimeError):
@@ -75,6 +122,65 @@ def cheapest_executor() -> Any:
 
         return SingleThreadedExecutor()
     return EventsExecutor()
+
+
+class ProcessSpinner:
+    """The executors of one process's nodes, spun until shutdown or a node is ``finished``.
+
+    Nodes that take their own subscriptions in batches (``polls_subscriptions``: the
+    recorder) go on a SingleThreadedExecutor, which leaves their polled callback group out of
+    its wait set, so a recorded message costs no executor event; it is spun without blocking
+    every ``POLL_SLICE`` for their timers and services. The EventsExecutor would run a
+    callback per message (~30 us of executor work each, 6 a period at 1 kHz: a fifth of the
+    1 ms period in ``mm_stack``). Every other node is on the cheapest executor.
+    """
+
+    POLL_SLICE = 0.005  # s wall between turns of the polled nodes' executor
+
+    def __init__(self, nodes: Sequence[Any]) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.nodes = list(nodes)
+        polled = [n for n in self.nodes if getattr(n, "polls_subscriptions", False)]
+        others = [n for n in self.nodes if n not in polled]
+        self.executor = cheapest_executor() if others else None
+        self.polled = SingleThreadedExecutor() if polled else None
+        for node in others:
+            self.executor.add_node(node)
+        for node in polled:
+            self.polled.add_node(node)
+        self._finishing = [n for n in self.nodes if hasattr(n, "finished")]
+
+    def _finished(self) -> bool:
+        return any(node.finished for node in self._finishing)
+
+    def spin(self) -> None:
+        import rclpy
+
+        ok, executor, polled = rclpy.ok, self.executor, self.polled
+        if executor is None:  # only polled nodes (the recorder alone): its timers wake it
+            while ok() and not self._finished():
+                polled.spin_once(timeout_sec=0.1)
+            return
+        if polled is None:
+            while ok() and not self._finished():
+                executor.spin_once(timeout_sec=0.1)
+            return
+        slice_, next_turn = self.POLL_SLICE, 0.0
+        while ok() and not self._finished():
+            executor.spin_once(timeout_sec=slice_)
+            now = time.monotonic()
+            if now >= next_turn:
+                next_turn = now + slice_
+                polled.spin_once(timeout_sec=0.0)
+
+    def shutdown(self) -> None:
+        for executor in (self.executor, self.polled):
+            if executor is not None:
+                for node in self.nodes:
+                    if node in executor.get_nodes():
+                        executor.remove_node(node)
+                executor.shutdown()
 
 
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
@@ -121,11 +227,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] |
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
         gc.collect()
         gc.freeze()
-        executor = cheapest_executor()
-        for node in nodes:
-            executor.add_node(node)
-        while rclpy.ok() and not any(getattr(node, "finished", False) for node in nodes):
-            executor.spin_once(timeout_sec=0.1)
+        executor = ProcessSpinner(nodes)
+        executor.spin()
     except (ParameterError, ParameterException) as err:  # (rclpy's: a value of another type)
         print(f"[mm_arm] configuration error: {err}", file=sys.stderr)
         code = EXIT_CONFIG_ERROR
@@ -149,10 +252,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] |
                 counts.update(published())
         if any(callable(getattr(node, "published_counts", None)) for node in nodes):
             print(f"{PUBLISHED} {json.dumps(counts)}", file=sys.stderr, flush=True)
-        for node in nodes:
-            if executor is not None:  # (the EventsExecutor holds the nodes' handles till then)
-                executor.remove_node(node)
-        if executor is not None:
+        if executor is not None:  # (the EventsExecutor holds the nodes' handles till then)
             executor.shutdown()
             executor = None
         for node in nodes:

@@ -148,7 +148,7 @@ def test_an_encoder_dropout_mid_move_zeroes_both_commands(tmp_path, namespace):
     later = r.t > t_trip + 0.002
     assert np.all(r.voltages[later] == 0.0)  # micro and macro commands are 0 V
     for node in (tracking, graph.balancing):  # ... and ~/state says so, not the law's last
-        state = dict(zip(node._state_msg.name, node._state_msg.position, strict=True))
+        state = dict(zip(node.last_state.names, node.last_state.values, strict=True))
         assert state["safety_mode"] == 2 and state["voltage"] == 0.0
         assert state["t"] == pytest.approx(graph.plant.plant.time, abs=0.003)  # the last sample
 

@@ -92,7 +92,10 @@ def test_a_stopped_controller_trips_the_watchdog_and_its_return_clears_it(namesp
             60.0,
         )
         spin_until(ex, lambda: False, 1.0)
-        trips_before = int(watcher.timing["watchdog_trips"])  # a start-up trip can happen
+        # A start-up trip can happen (a controller's first commands late): it must be over
+        # before the count is taken, or the stop below would only prolong it.
+        assert spin_until(ex, lambda: watcher.timing.get("watchdog_active") == "False", 10.0)
+        trips_before = int(watcher.timing["watchdog_trips"])
         procs["tracking"].send_signal(signal.SIGSTOP)
         assert spin_until(ex, lambda: watcher.timing.get("watchdog_active") == "True", 10.0)
         spin_until(ex, lambda: False, 0.3)

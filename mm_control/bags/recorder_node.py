@@ -124,6 +124,9 @@ class RecorderNode(Node):
     """The recorder node (see the module docstring)."""
 
     _closed = True  # until the bag is open: a node whose set-up failed has nothing to close
+    # Its subscriptions are taken in batches by its poll timer: a process runs it on an
+    # executor that leaves them out of its wait set (node_runtime.ProcessSpinner).
+    polls_subscriptions = True
 
     def __init__(self, name: str = "mm_recorder", **kwargs: Any) -> None:
         super().__init__(name, **kwargs)

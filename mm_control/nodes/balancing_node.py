@@ -17,7 +17,8 @@ from std_msgs.msg import Float64
 from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
-from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.cdr import CdrFormatError, float64_from_cdr
+from mm_msgs_py.node_runtime import LogThrottle, run_node
 from mm_msgs_py.qos import qos_for
 
 
@@ -28,16 +29,27 @@ class BalancingNode(ControllerNode):
         self.mass_estimate = self.config.initial_mass_estimate
         self.estimates_received = 0
         self.create_subscription(
-            Float64, topics.MASS_ESTIMATE, self._on_mass_estimate, qos_for(topics.MASS_ESTIMATE)
+            Float64,
+            topics.MASS_ESTIMATE,
+            self._on_mass_estimate,
+            qos_for(topics.MASS_ESTIMATE),
+            raw=True,  # decoded from its bytes: no message object a period
         )
+        self._bad_estimate_log = LogThrottle(5.0)
         self.follows_plan = hasattr(self.law, "set_plan")  # chapter 3: the macro tracks too
         if self.follows_plan:
             self.follow_trajectory(self.law.set_plan)
 
-    def _on_mass_estimate(self, msg: Float64) -> None:
-        m = msg.data
+    def _on_mass_estimate(self, data: bytes) -> None:
+        try:
+            m = float64_from_cdr(data)
+        except CdrFormatError:
+            m = math.nan
         if not math.isfinite(m) or m < 0.0:
-            self.get_logger().error(f"mass estimate {m!r} kg ignored", throttle_duration_sec=5.0)
+            if self._bad_estimate_log.due():
+                self.get_logger().error(
+                    f"mass estimate {m!r} kg ignored" + self._bad_estimate_log.and_more()
+                )
             return
         self.mass_estimate = m
         self.estimates_received += 1

@@ -31,6 +31,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import struct
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -57,15 +59,17 @@ from mm_control.laws.planner import CubicPlan, PlanningError
 from mm_control.laws.supervisor import OK, ZEROED, SafetySupervisor, Verdict
 from mm_control.nodes.planner_node import knots_to_plan
 from mm_msgs_py import topics
+from mm_msgs_py.cdr import JointStateCdr, float64_cdr
 from mm_msgs_py.messages import (
     MessageFormatError,
     MotorFeedback,
+    StateSignals,
     TrajectoryKnots,
     diagnostic_status,
     motor_feedback_from_cdr,
     ns_to_stamp,
 )
-from mm_msgs_py.node_runtime import serve_trigger
+from mm_msgs_py.node_runtime import LogThrottle, serve_trigger
 from mm_msgs_py.parameters import (
     declare,
     declare_config,
@@ -161,6 +165,11 @@ class ControllerNode(Node):
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._floor_wall_ns = 0
         self.stale_samples = 0
+        # (per-sample warnings: rclpy's throttle costs 0.4 ms a call, see LogThrottle)
+        self._stale_log = LogThrottle(1.0)
+        self._bad_feedback_log = LogThrottle(5.0)
+        self._implausible_log = LogThrottle(1.0)
+        self._non_finite_log = LogThrottle(1.0)
         self.pair: ControllerPair = build_controllers(self.config, self.model_params)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._processor = MeasurementProcessor(self.config.measurement, transmission)
@@ -189,8 +198,12 @@ class ControllerNode(Node):
         self.create_subscription(
             JointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos_for(topics.TRAJECTORY)
         )
-        self._command = Float64()
-        self._state_msg = JointState()
+        # Published as CDR bytes (mm_msgs_py.cdr): no message objects on the per-sample path
+        self._volts = 0.0  # the last command sent [V]
+        self._state_cdr: JointStateCdr | None = None  # for the state's names, made once
+        self._last_state = StateSignals(0, (), ())
+        self._signal_class: type | None = None  # state_signals' names are of this class
+        self._signal_names: tuple[str, ...] = ()
         # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
         # a Python JointState (tens of us): this callback runs every period in both nodes
         self.create_subscription(
@@ -256,12 +269,12 @@ class ControllerNode(Node):
     def last_command(self) -> float:
         """The voltage this node sent last [V] (0 V while zeroed, the held one for a rejected
         sample): what the amplifier was told, not what the law computed."""
-        return self._command.data
+        return self._volts
 
     @property
-    def last_state(self) -> JointState:
-        """The last ``~/state`` message published (read it, do not keep or change it)."""
-        return self._state_msg
+    def last_state(self) -> StateSignals:
+        """The last ``~/state`` published: its stamp, names and values."""
+        return self._last_state
 
     def reset_supervisor(self) -> str:
         """Clear a latched trip: the link holds where it was last measured."""
@@ -297,16 +310,20 @@ class ControllerNode(Node):
         return None
 
     def state_signals(self) -> tuple[Sequence[str], Sequence[float]]:
-        """(names, values) of the numeric fields of ``law_state()``."""
+        """(names, values) of the numeric fields of ``law_state()``.
+
+        The names are found once per state class (this runs every period)."""
         state = self.law_state()
         if state is None:
             return (), ()
-        pairs = [
-            (f.name, getattr(state, f.name))
-            for f in dataclasses.fields(state)
-            if isinstance(getattr(state, f.name), numbers.Real)
-        ]
-        return [n for n, _ in pairs], [v for _, v in pairs]
+        if type(state) is not self._signal_class:
+            self._signal_class = type(state)
+            self._signal_names = tuple(
+                f.name
+                for f in dataclasses.fields(state)
+                if isinstance(getattr(state, f.name), numbers.Real)
+            )
+        return self._signal_names, tuple([getattr(state, name) for name in self._signal_names])
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         result = refuse_run_time_changes(changes)
@@ -326,7 +343,7 @@ class ControllerNode(Node):
         an answer to a sample 0.2 s old would only be applied 0.2 s late."""
         if self._sim_time:
             return False
-        now = self.get_clock().now().nanoseconds
+        now = time.time_ns()  # the node's clock without sim time (rclpy's now(): ~8 us)
         delay = now - stamp_ns
         if abs(delay) > topics.WALL_CLOCK_STAMPS_NS:  # lockstep, no sim time: plant-time stamps
             return False
@@ -340,17 +357,21 @@ class ControllerNode(Node):
         if delay - floor <= self._max_age_ns:
             return False
         self.stale_samples += 1
-        self.get_logger().warning(
-            f"feedback {(delay - floor) * 1e-9:.3f} s late: not answered (backlog)",
-            throttle_duration_sec=1.0,
-        )
+        if self._stale_log.due():
+            self.get_logger().warning(
+                f"feedback {(delay - floor) * 1e-9:.3f} s late: not answered (backlog)"
+                + self._stale_log.and_more()
+            )
         return True
 
     def _on_feedback(self, data: bytes) -> None:
         try:
             fb = motor_feedback_from_cdr(data)
         except MessageFormatError as err:
-            self.get_logger().error(f"bad feedback ignored: {err}", throttle_duration_sec=5.0)
+            if self._bad_feedback_log.due():
+                self.get_logger().error(
+                    f"bad feedback ignored: {err}" + self._bad_feedback_log.and_more()
+                )
             return
         if self._last_stamp is not None and fb.stamp_ns <= self._last_stamp:
             self.ignored_repeats += 1  # answered already (a re-send) or out of order
@@ -375,14 +396,14 @@ class ControllerNode(Node):
             self._glitches += 1
             if not resync:
                 self.rejected_samples += 1
-                self.get_logger().warning(
-                    f"implausible feedback at t={fb.stamp_ns * 1e-9:.3f} s ({reason}): "
-                    "holding the last command",
-                    throttle_duration_sec=1.0,
-                )
+                if self._implausible_log.due():
+                    self.get_logger().warning(
+                        f"implausible feedback at t={fb.stamp_ns * 1e-9:.3f} s ({reason}): "
+                        "holding the last command" + self._implausible_log.and_more()
+                    )
                 if self.supervisor.mode == ZEROED:
-                    self._command.data = 0.0
-                self._command_pub.publish(self._command)  # the answer: the last command
+                    self._volts = 0.0
+                self._command_pub.publish(float64_cdr(self._volts))  # the answer: the last one
                 self.answered += 1
                 return
             self.get_logger().error(
@@ -406,16 +427,17 @@ class ControllerNode(Node):
             self._on_verdict(t, verdict, fb.stamp_ns)
         volts = 0.0 if verdict.mode == ZEROED else self.control(t, dt, measurement)
         if not math.isfinite(volts):
-            self.get_logger().error(
-                "non-finite command replaced by 0 V", throttle_duration_sec=1.0
-            )
+            if self._non_finite_log.due():
+                self.get_logger().error(
+                    "non-finite command replaced by 0 V" + self._non_finite_log.and_more()
+                )
             volts = 0.0
         if self.answered % self._state_every == 0:
             self._publish_state(t, fb.stamp_ns, verdict.mode)
         # The command goes last: it lets the plant step, so everything this node says about
         # sample k (state, estimate) is out before sample k + 1 can exist.
-        self._command.data = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
-        self._command_pub.publish(self._command)
+        self._volts = volts = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
+        self._command_pub.publish(float64_cdr(volts))
         self.answered += 1
 
     def _publish_state(self, t: float, stamp_ns: int, mode: int) -> None:
@@ -427,11 +449,19 @@ class ControllerNode(Node):
                 for n, v in zip(names, values, strict=True)
             ]
         if names:
-            names, values = [*names, "safety_mode"], [*values, mode]
-            state = self._state_msg
-            ns_to_stamp(stamp_ns, state.header.stamp)
-            if len(state.name) != len(names):  # the names do not change: set them once
-                state.name = list(names)
-            state.position = [float(v) for v in values]
-            self._state_pub.publish(state)
+            names, values = (*names, "safety_mode"), (*values, mode)
+            encoder = self._state_cdr
+            if encoder is None or encoder.names != names:  # the names do not change: once
+                encoder = self._state_cdr = JointStateCdr(names, len(names))
+            try:
+                data = encoder.encode(stamp_ns, values)
+            except struct.error:  # a field that held a number holds none now: look again
+                self._signal_class = None
+                names, values = self.state_signals()
+                numeric = [isinstance(v, numbers.Real) for v in values]
+                names = (*(n for n, ok in zip(names, numeric, strict=True) if ok), "safety_mode")
+                values = (*(v for v, ok in zip(values, numeric, strict=True) if ok), mode)
+                data = JointStateCdr(names, len(names)).encode(stamp_ns, values)
+            self._state_pub.publish(data)
+            self._last_state = StateSignals(stamp_ns, names, values)
             self.states_published += 1

@@ -46,7 +46,7 @@ from mm_msgs_py.messages import (
     motor_feedback_from_cdr,
     stamp_to_ns,
 )
-from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.node_runtime import LogThrottle, run_node
 from mm_msgs_py.parameters import (
     declare,
     declare_config,
@@ -97,6 +97,7 @@ class PlannerNode(Node):
         finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.add_on_set_parameters_callback(refuse_run_time_changes)
         self.plan: CubicPlan | None = None
+        self._bad_feedback_log = LogThrottle(5.0)
         self.plans_published = 0
         self.rejected: list[str] = []
         self._latest_feedback_ns: int | None = None
@@ -143,7 +144,8 @@ class PlannerNode(Node):
         try:
             fb = motor_feedback_from_cdr(data)
         except MessageFormatError as err:
-            self.get_logger().error(f"bad feedback: {err}", throttle_duration_sec=5.0)
+            if self._bad_feedback_log.due():
+                self.get_logger().error(f"bad feedback: {err}" + self._bad_feedback_log.and_more())
             return
         self._latest_feedback_ns = fb.stamp_ns
         self._measured_phi = self._transmission.link_angle_from_counts(fb.micro_counts)

@@ -17,6 +17,7 @@ from std_msgs.msg import Float64
 from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
+from mm_msgs_py.cdr import float64_cdr
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.qos import publisher_qos_for
 
@@ -28,13 +29,11 @@ class TrackingNode(ControllerNode):
         self._mass_pub = self.create_publisher(
             Float64, topics.MASS_ESTIMATE, publisher_qos_for(topics.MASS_ESTIMATE)
         )
-        self._mass = Float64()
         self.follow_trajectory(self.law.set_plan)
 
     def control(self, t: float, dt: float, measurement: Measurement) -> float:
         volts = self.law.update(t, dt, measurement)
-        self._mass.data = float(self.law.mass_estimate)
-        self._mass_pub.publish(self._mass)
+        self._mass_pub.publish(float64_cdr(self.law.mass_estimate))
         return volts
 
     def law_state(self) -> Any:

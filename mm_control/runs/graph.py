@@ -32,7 +32,7 @@ from mm_control.runs.closed_loop import ClosedLoopResult, hardware_limits
 from mm_control.runs.scenario_run import GOAL_LEAD, plant_values
 from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
-from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp, stamp_to_ns
+from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp
 from mm_msgs_py.qos import qos_for
 from mm_sim.model.plant import JointPlant
 from mm_sim.node.plant_node import PlantNode
@@ -191,12 +191,12 @@ class LockstepGraph:
         # What the controllers said about the previous sample: the tracking ~/state and both
         # commands as sent (0 V when a supervisor zeroed them, not the law's last output).
         state = self.tracking.last_state
-        if state.name:
+        if state.names:
             if self._state_index is None:
-                self._state_index = [list(state.name).index(n) for n in TRACKING_ROW]
-            values = state.position
+                self._state_index = [state.names.index(n) for n in TRACKING_ROW]
+            values = state.values
             ref, mass = (values[i] for i in self._state_index)
-            self._tracking_rows[stamp_to_ns(state.header.stamp)] = (
+            self._tracking_rows[state.stamp_ns] = (
                 ref,
                 mass,
                 self.tracking.last_command,

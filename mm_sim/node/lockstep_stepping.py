@@ -14,7 +14,7 @@ import time
 from typing import Any
 
 from mm_msgs_py import topics
-from mm_msgs_py.node_runtime import PeerTimeoutError
+from mm_msgs_py.node_runtime import LogThrottle, PeerTimeoutError
 
 LOST_BURST = 100  # lost samples skipped in one callback before yielding to the executor
 MOTOR_TOPICS = (topics.MICRO_VOLTAGE_COMMAND, topics.MACRO_VOLTAGE_COMMAND)
@@ -47,6 +47,7 @@ class LockstepStepping(Stepping):
         self.sent_wall = 0.0  # monotonic time the pending sample went out
         self._lost_in_a_row = 0
         self._lost_pending = False  # a burst of lost samples to go on with
+        self._second_controller_log = LogThrottle(5.0)
 
     def start(self) -> None:
         self.node.publish_sample()
@@ -66,10 +67,11 @@ class LockstepStepping(Stepping):
             return
         if self.answers[motor] is not None:
             name = ("micro", "macro")[motor]
-            node.get_logger().warning(
-                f"two {name} commands for one sample: is a second controller publishing?",
-                throttle_duration_sec=5.0,
-            )
+            if self._second_controller_log.due():
+                node.get_logger().warning(
+                    f"two {name} commands for one sample: is a second controller publishing?"
+                    + self._second_controller_log.and_more()
+                )
         self.answers[motor] = volts
         if None not in self.answers:
             v_m, v_M = self.answers

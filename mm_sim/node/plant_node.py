@@ -41,8 +41,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from mm_msgs_py import topics
+from mm_msgs_py.cdr import CdrFormatError, clock_cdr, float64_from_cdr
 from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
-from mm_msgs_py.node_runtime import PeerTimeoutError, run_node, serve_trigger
+from mm_msgs_py.node_runtime import (
+    LogThrottle,
+    PeerTimeoutError,
+    run_node,
+    serve_trigger,
+    without_timer_info,
+)
 from mm_msgs_py.parameters import declare, finish_parameters
 from mm_msgs_py.qos import publisher_qos_for, qos_for
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
@@ -157,17 +164,19 @@ class PlantNode(Node):
             topics.MICRO_VOLTAGE_COMMAND,
             self._on_micro,
             qos_for(topics.MICRO_VOLTAGE_COMMAND),
+            raw=True,
         )
         self.create_subscription(
             Float64,
             topics.MACRO_VOLTAGE_COMMAND,
             self._on_macro,
             qos_for(topics.MACRO_VOLTAGE_COMMAND),
+            raw=True,
         )
-        # Reused message objects: no allocation on the hot path.
-        self._feedback_msg = JointState()
-        self._truth_msg = JointState()
-        self._clock_msg = Clock()
+        # The per-sample messages go out as CDR bytes (mm_msgs_py.cdr): no message objects on
+        # the hot path; the last feedback is kept for a lockstep re-send.
+        self._feedback_cdr = b""
+        self._bad_command_bytes = LogThrottle(5.0)
         self._diag_every = max(1, round(DIAGNOSTICS_PERIOD / self.params.control_period))
         self._diagnostics_published = 0
         self._truth_every = int(values["ground_truth_decimation"])
@@ -188,7 +197,9 @@ class PlantNode(Node):
         # The plant owns time: its timers run on the steady clock whatever ``use_sim_time``
         # says (on sim time they would wait for the /clock the plant itself publishes).
         self.steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
-        self._supervise_timer = self.create_timer(0.02, self._supervise, clock=self.steady)
+        self._supervise_timer = self.create_timer(
+            0.02, without_timer_info(self._supervise), clock=self.steady
+        )
         self.get_logger().info(
             f"mm_plant up: mode={self.mode}, model={self.params.electrical_model}, "
             f"T={self.params.control_period} s, m={self.plant.payload_mass} kg, "
@@ -298,11 +309,23 @@ class PlantNode(Node):
                 self.set_parameters([Parameter("payload_mass", value=float(ev.fault.mass))])
 
     # --- commands ----------------------------------------------------------------------
-    def _on_micro(self, msg: Float64) -> None:
-        self._on_command(0, msg.data)
+    def _on_micro(self, data: bytes) -> None:
+        self._on_command_cdr(0, data)
 
-    def _on_macro(self, msg: Float64) -> None:
-        self._on_command(1, msg.data)
+    def _on_macro(self, data: bytes) -> None:
+        self._on_command_cdr(1, data)
+
+    def _on_command_cdr(self, motor: int, data: bytes) -> None:
+        # raw: a Float64 decoded from its bytes costs ~1 us, rclpy's message object ~5
+        try:
+            volts = float64_from_cdr(data)
+        except CdrFormatError as err:
+            if self._bad_command_bytes.due():
+                self.get_logger().error(
+                    f"command ignored: {err}" + self._bad_command_bytes.and_more()
+                )
+            return
+        self._on_command(motor, volts)
 
     def _on_command(self, motor: int, volts: float) -> None:
         arrived = time.monotonic()
@@ -395,17 +418,14 @@ class PlantNode(Node):
         offset = self.stepping.time_origin_ns
         stamp = offset + self.plant.stamp_ns
         if resend:  # the same message again
-            self._feedback_pub.publish(self._feedback_msg)
+            self._feedback_pub.publish(self._feedback_cdr)
             return True
         if self._clock_pub is not None:
-            ns_to_stamp(stamp, self._clock_msg.clock)
-            self._clock_pub.publish(self._clock_msg)
+            self._clock_pub.publish(clock_cdr(stamp))
         sample = self.faults.deliver(self.plant.feedback)
         events = self.faults.drain_events() if self.faults.events else None
         if self.plant.step_index % self._truth_every == 0:
-            truth = self.plant.ground_truth.to_msg(self._truth_msg)
-            ns_to_stamp(stamp, truth.header.stamp)
-            self._truth_pub.publish(truth)
+            self._truth_pub.publish(self.plant.ground_truth.to_cdr(stamp))
             self.truth_published += 1
         self.samples_published += 1
         if events:
@@ -415,9 +435,8 @@ class PlantNode(Node):
             self._publish_diagnostics(stamp)
         if sample is None:
             return False
-        fb = sample.to_msg(self._feedback_msg)
-        ns_to_stamp(offset + sample.stamp_ns, fb.header.stamp)
-        self._feedback_pub.publish(fb)
+        self._feedback_cdr = sample.to_cdr(offset + sample.stamp_ns)
+        self._feedback_pub.publish(self._feedback_cdr)
         self.feedback_published += 1
         return True
 

@@ -15,6 +15,7 @@ import time
 from collections import deque
 from typing import Any
 
+from mm_msgs_py.node_runtime import LogThrottle, without_timer_info
 from mm_sim.node.lockstep_stepping import Stepping
 
 MAX_CATCHUP = 20  # most periods integrated in one late tick
@@ -39,6 +40,7 @@ class RealtimeStepping(Stepping):
         self.commands = [command_history(time.monotonic()) for _ in range(2)]
         self.start_wall = 0.0  # monotonic time of sample 0
         self._timer: Any = None
+        self._overrun_log = LogThrottle(5.0)
 
     def start(self) -> None:
         now = time.monotonic()
@@ -46,7 +48,9 @@ class RealtimeStepping(Stepping):
         self.time_origin_ns = self.node.get_clock().now().nanoseconds
         # the newest commands before sample 0 count as received then
         self.commands = [command_history(now, c[-1][1]) for c in self.commands]
-        self._timer = self.node.create_timer(self.period, self.tick, clock=self.node.steady)
+        self._timer = self.node.create_timer(
+            self.period, without_timer_info(self.tick), clock=self.node.steady
+        )
         self.node.publish_sample()
 
     def sample_out(self, resend: bool) -> None:
@@ -85,9 +89,10 @@ class RealtimeStepping(Stepping):
         behind = due > MAX_CATCHUP
         if behind:
             self.overruns += 1
-            node.get_logger().warning(
-                f"real time overrun: {due} periods behind", throttle_duration_sec=5.0
-            )
+            if self._overrun_log.due():
+                node.get_logger().warning(
+                    f"real time overrun: {due} periods behind" + self._overrun_log.and_more()
+                )
             due = MAX_CATCHUP
         for motor, commands in enumerate(self.commands):
             if now - commands[-1][0] > period * 1.5:  # the newest command is old
