@@ -17,7 +17,8 @@ with the history depth raised to ``queue_depth`` (default 5000 = 5 s of a 1 kHz 
 outside the contract gets reliable / transient local only when all its publishers offer it.
 The subscriptions sit in a callback group the standard executors never wait on: a wall-clock
 timer (``poll_period``, 10 ms) takes everything waiting, so recording costs no executor
-wake-up per message (the one-executor lockstep run's wall time grows by ~25-35 %, not ~85 %).
+wake-up per message (the one-executor lockstep run's wall time grows by ~25-35 %, not ~85 %);
+``mm_recorder`` and ``mm_stack`` run it on such an executor (``node_runtime.ProcessSpinner``).
 Each topic enters the bag with its first message, with the QoS profiles its publishers offer
 at that moment (``offered_qos_profiles``); a subscribed topic that never carried a message is
 added at close, with the profiles last discovered.

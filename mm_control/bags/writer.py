@@ -24,6 +24,7 @@ do not use the rosbags writer as a context manager across a spin: an exception i
 
 from __future__ import annotations
 
+import struct
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -109,13 +110,35 @@ def qos_from_rclpy(profile: Any) -> Qos:
     )
 
 
+# An MCAP Message record's head: opcode 0x05, record length (2 + 4 + 8 + 8 + data), channel
+# id, sequence (0, as rosbags writes), log time, publish time (= log time)
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")
+_ROSBAGS_CHUNK_BYTES = 2**20  # rosbags closes a chunk beyond this
+
+
 def _chunked_mcap_writer(chunk_bytes: int) -> type[McapWriter]:
     """rosbags' MCAP storage writer with a chunk size of ``chunk_bytes`` and a flush per chunk."""
 
     class ChunkedMcapWriter(McapWriter):
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-            super().write(connection, timestamp, data)
-            if self.chunk.bio.tell() >= chunk_bytes:
+            """rosbags' ``McapWriter.write`` byte for byte, the record in one ``pack`` (it
+            builds a BytesIO and five small writes per message: the recorder's main cost)."""
+            if timestamp < self.message_start_time:
+                self.message_start_time = timestamp
+            if timestamp > self.message_end_time:
+                self.message_end_time = timestamp
+            cid = connection.id
+            self.channel_stats[cid] += 1
+            chunk = self.chunk
+            if timestamp < chunk.message_start_time:
+                chunk.message_start_time = timestamp
+            if timestamp > chunk.message_end_time:
+                chunk.message_end_time = timestamp
+            bio = chunk.bio
+            chunk.msgs[cid].append((timestamp, bio.tell()))
+            bio.write(_MESSAGE_RECORD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
+            bio.write(data)
+            if bio.tell() >= chunk_bytes or bio.tell() > _ROSBAGS_CHUNK_BYTES:
                 self.close_chunk()
 
         def close_chunk(self) -> None:
@@ -197,7 +220,13 @@ class BagWriter:
     # --- messages ----------------------------------------------------------------------
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized (CDR) message; ``topic`` must have been added."""
-        self._writer.write(self._connections[topic], log_time_ns, data)
+        # (rosbags' Writer.write checks what add_topic guarantees, then does these two)
+        connection = self._connections[topic]
+        storage = self._writer.storage
+        if storage is None:
+            raise ValueError(f"{self.path}: the bag is closed")
+        storage.write(connection, log_time_ns, data)
+        self._writer.counts[connection.id] += 1
         self.written[topic] += 1
         self.maybe_flush()
 

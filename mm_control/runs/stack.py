@@ -12,7 +12,8 @@ alone, composed in one process the way a ROS 2 component container composes node
 ``/**:`` to every node; ``-p name:=value`` goes to every node, and the nodes that declare
 ``name`` take it -- ``mode`` and ``duration`` only the plant, ``control_period`` the plant and
 both controllers; ``-r __ns:=/joint4`` puts all in a namespace). An override no node of the
-stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all,
+stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all
+(the recorder: a SingleThreadedExecutor turned between its events, ``ProcessSpinner``),
 so a 1 kHz tick costs no inter-process wake-ups: in real time the commands of sample k reach
 the plant without a DDS round trip between processes.
 

@@ -1,0 +1,63 @@
+"""BagWriter's fast message path writes the bag rosbags' own MCAP writer writes, byte for byte."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2.storage_mcap import McapWriter
+
+from mm_control.bags import writer as writer_module
+from mm_control.bags.writer import BagWriter
+
+TOPICS = (
+    ("/motors/feedback", "sensor_msgs/msg/JointState"),
+    ("/micro_motor/voltage_command", "std_msgs/msg/Float64"),
+    ("/plant/ground_truth", "sensor_msgs/msg/JointState"),
+)
+
+
+def _write(path: Path, chunk_bytes: int) -> bytes:
+    rng = random.Random(7)
+    path.parent.mkdir()
+    bag = BagWriter(path, chunk_bytes=chunk_bytes, chunk_period=1e9)
+    for topic, msgtype in TOPICS:
+        bag.add_topic(topic, msgtype)
+    t = 1_000_000_000
+    for _ in range(3000):
+        topic = rng.choice(TOPICS)[0]
+        t += rng.randrange(0, 400_000)  # some equal log times, as at one sample
+        bag.write(topic, t, rng.randbytes(rng.randrange(12, 320)))
+    bag.close()
+    return (path / f"{path.name}.mcap").read_bytes()
+
+
+@pytest.mark.parametrize("chunk_bytes", [4096, 256 * 1024])
+def test_the_fast_message_record_gives_rosbags_bytes(tmp_path, monkeypatch, chunk_bytes):
+    fast = _write(tmp_path / "fast" / "bag", chunk_bytes)  # (the name is in the metadata)
+    make = writer_module._chunked_mcap_writer
+
+    def rosbags_write(limit: int) -> type:
+        cls = make(limit)
+
+        def write(self, connection, timestamp, data):  # what the subclass replaced
+            McapWriter.write(self, connection, timestamp, data)
+            if self.chunk.bio.tell() >= limit:
+                self.close_chunk()
+
+        cls.write = write
+        return cls
+
+    monkeypatch.setattr(writer_module, "_chunked_mcap_writer", rosbags_write)
+    reference = _write(tmp_path / "reference" / "bag", chunk_bytes)
+    assert len(fast) > 3000 * 12
+    assert fast == reference
+
+
+def test_a_closed_bag_refuses_a_message(tmp_path):
+    bag = BagWriter(tmp_path / "b")
+    bag.add_topic(*TOPICS[1])
+    bag.close()
+    with pytest.raises(ValueError, match="closed"):
+        bag.write(TOPICS[1][0], 1, b"\x00\x01\x00\x00" + bytes(8))
