@@ -23,6 +23,7 @@ import rclpy
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from trajectory_msgs.msg import JointTrajectory
 
 from mm_control.nodes.balancing_node import BalancingNode
@@ -130,6 +131,8 @@ class LockstepGraph:
             if node not in self._pumped:
                 self.executor.add_node(node)
         self._last_pump = time.monotonic()
+        self._wake = Future()  # completed when the plant holds a sample back or finishes
+        self.plant.finish_callbacks.append(self._wake_runner)
         self._goals = [(0.0, scenario.start_goal)] if scenario.start_goal else []
         self._goals += list(scenario.goals)
         self._payloads = sorted(scenario.payload_changes)
@@ -204,7 +207,14 @@ class LockstepGraph:
             )
         # Sample k is held back until every plan asked for is out and in place, so a plan
         # (and its recording) lands at the same sample in every run: lockstep determinism.
-        return plant.step_index == 0 or self._plans_settled()
+        go_on = plant.step_index == 0 or self._plans_settled()
+        if not go_on:
+            self._wake_runner()  # the sample is held: the runner releases it (spin_once)
+        return go_on
+
+    def _wake_runner(self) -> None:
+        if not self._wake.done():
+            self._wake.set_result(True)
 
     # --- running -------------------------------------------------------------------------------
     def run(self, timeout: float = 600.0) -> ClosedLoopResult:
@@ -214,7 +224,10 @@ class LockstepGraph:
         while not self.plant.finished:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"scenario {self.scenario.name} did not finish in {timeout} s")
-            self.spin_once(0.1)
+            if self.plant.gated:  # each event may settle the plans: look after every one
+                self.spin_once(0.1)
+            else:
+                self._spin_slice()
         self.wall_time = time.perf_counter() - wall0
         return self._result()
 
@@ -223,6 +236,19 @@ class LockstepGraph:
         self.executor.spin_once(timeout_sec=timeout)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
+        self._pump()
+
+    def _spin_slice(self) -> None:
+        """Events until the plant holds a sample back or finishes, or PUMP_PERIOD passes,
+        without returning to Python between them (spin_until_future_complete): cheaper than
+        a spin_once per event, and the same events in the same order."""
+        self._wake = Future()  # (one a call: each call adds a done-callback to it)
+        self.executor.spin_until_future_complete(self._wake, timeout_sec=PUMP_PERIOD)
+        if self.plant.gated and self._plans_settled():
+            self.plant.release_sample()
+        self._pump()
+
+    def _pump(self) -> None:
         now = time.monotonic()
         if self._pumped and now - self._last_pump > PUMP_PERIOD:
             self._last_pump = now

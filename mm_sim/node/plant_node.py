@@ -135,6 +135,7 @@ class PlantNode(Node):
             self.inject_fault(str(values["inject_fault"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.finished = False
+        self.finish_callbacks: list[Callable[[], None]] = []  # called when duration is reached
         # In-process hook, called with the plant just before each new sample goes out (a
         # scenario runner injects its timed events here); None for a plain node.
         # Returning False holds the sample back until ``release_sample()``.
@@ -392,6 +393,8 @@ class PlantNode(Node):
         if self.duration and self.plant.time >= self.duration - 0.5 * self.params.control_period:
             self.publish_sample()
             self.finished = True
+            for callback in self.finish_callbacks:  # (a spinner stops at once, not later)
+                callback()
             self.get_logger().info(f"duration reached at t={self.plant.time:.3f} s")
 
     def publish_sample(self, resend: bool = False) -> None:
