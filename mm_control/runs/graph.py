@@ -224,7 +224,10 @@ class LockstepGraph:
         while not self.plant.finished:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"scenario {self.scenario.name} did not finish in {timeout} s")
-            if self.plant.gated:  # each event may settle the plans: look after every one
+            # Each event may settle held plans: look after every one. With a pumped recorder
+            # the slices measured slower (+50-60 % recording overhead against +21 %, cause
+            # not found): event by event then.
+            if self.plant.gated or self._pumped:
                 self.spin_once(0.1)
             else:
                 self._spin_slice()
