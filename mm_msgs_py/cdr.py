@@ -34,6 +34,12 @@ def _pad(offset: int, size: int) -> int:
     return (-(offset - 4)) % size
 
 
+def aligned(offset: int, size: int) -> int:
+    """The offset of a field of ``size`` bytes that could start at ``offset`` (the one
+    alignment rule of every CDR reader and writer here)."""
+    return offset + _pad(offset, size)
+
+
 def _string(offset: int, text: str) -> bytes:
     data = text.encode() + b"\x00"
     return b"\x00" * _pad(offset, 4) + struct.pack("<I", len(data)) + data
@@ -137,6 +143,7 @@ __all__ = [
     "CDR_LE",
     "CdrFormatError",
     "JointStateCdr",
+    "aligned",
     "clock_cdr",
     "float64_cdr",
     "float64_from_cdr",

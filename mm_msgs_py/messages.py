@@ -28,7 +28,7 @@ import struct
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from mm_msgs_py.cdr import JointStateCdr
+from mm_msgs_py.cdr import JointStateCdr, aligned
 from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
 
 FEEDBACK_NAMES = (MICRO_MOTOR, MACRO_MOTOR)
@@ -357,11 +357,6 @@ class TrajectoryKnots:
         )
 
 
-def _align(offset: int, n: int) -> int:
-    # CDR aligns relative to the payload, which starts after the 4-byte encapsulation header
-    return offset + (-(offset - 4)) % n
-
-
 def joint_state_from_cdr(
     data: bytes,
 ) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
@@ -375,20 +370,20 @@ def joint_state_from_cdr(
     sec, nanosec = struct.unpack_from("<iI", data, 4)
     (n,) = struct.unpack_from("<I", data, 12)
     offset = 16 + n  # frame_id string (length includes the NUL)
-    offset = _align(offset, 4)
+    offset = aligned(offset, 4)
     (count,) = struct.unpack_from("<I", data, offset)
     offset += 4
     names = []
     for _ in range(count):
-        offset = _align(offset, 4)
+        offset = aligned(offset, 4)
         (n,) = struct.unpack_from("<I", data, offset)
         names.append(data[offset + 4 : offset + 3 + n].decode())
         offset += 4 + n
     arrays = []
     for _ in range(3):
-        offset = _align(offset, 4)
+        offset = aligned(offset, 4)
         (n,) = struct.unpack_from("<I", data, offset)
-        offset = _align(offset + 4, 8) if n else offset + 4
+        offset = aligned(offset + 4, 8) if n else offset + 4
         arrays.append(struct.unpack_from(f"<{n}d", data, offset))
         offset += 8 * n
     return sec * 1_000_000_000 + nanosec, tuple(names), arrays[0], arrays[1], arrays[2]

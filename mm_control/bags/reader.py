@@ -39,6 +39,7 @@ from mm_control.bags.run_data import (
     counted_from,
 )
 from mm_msgs_py import topics
+from mm_msgs_py.cdr import aligned
 from mm_msgs_py.messages import (
     GROUND_TRUTH_NAMES,
     GroundTruth,
@@ -78,12 +79,6 @@ GROUND_TRUTH_LAYOUT = _field_layout(GroundTruth, GROUND_TRUTH_NAMES)
 FEEDBACK_LAYOUT = _field_layout(MotorFeedback, (topics.MICRO_MOTOR, topics.MACRO_MOTOR))
 
 
-def _align(offset: int, alignment: int) -> int:
-    """CDR alignment is relative to the payload (after the 4-byte encapsulation header)."""
-    rel = offset - 4
-    return 4 + (rel + alignment - 1) // alignment * alignment
-
-
 def _parse_joint_state_layout(data: bytes) -> dict[str, Any] | None:
     """Offsets of a little-endian CDR sensor_msgs/JointState: stamp, names, the three arrays."""
     if len(data) < 16 or data[0] != 0 or data[1] != 1:
@@ -92,22 +87,22 @@ def _parse_joint_state_layout(data: bytes) -> dict[str, Any] | None:
     o = 12  # encapsulation (4) + stamp sec, nanosec (8)
     n = int(u32(data, "<u4", 1, o)[0])
     o += 4 + n
-    o = _align(o, 4)
+    o = aligned(o, 4)
     count = int(u32(data, "<u4", 1, o)[0])
     o += 4
     names = []
     for _ in range(count):
-        o = _align(o, 4)
+        o = aligned(o, 4)
         n = int(u32(data, "<u4", 1, o)[0])
         names.append(data[o + 4 : o + 4 + n - 1].decode())
         o += 4 + n
     arrays = {}
     for a in ("position", "velocity", "effort"):
-        o = _align(o, 4)
+        o = aligned(o, 4)
         k = int(u32(data, "<u4", 1, o)[0])
         o += 4
         if k:
-            o = _align(o, 8)
+            o = aligned(o, 8)
         arrays[a] = (o, k)
         o += 8 * k
     if o > len(data):

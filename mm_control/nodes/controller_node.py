@@ -455,13 +455,10 @@ class ControllerNode(Node):
                 encoder = self._state_cdr = JointStateCdr(names, len(names))
             try:
                 data = encoder.encode(stamp_ns, values)
-            except struct.error:  # a field that held a number holds none now: look again
-                self._signal_class = None
-                names, values = self.state_signals()
-                numeric = [isinstance(v, numbers.Real) for v in values]
-                names = (*(n for n, ok in zip(names, numeric, strict=True) if ok), "safety_mode")
-                values = (*(v for v, ok in zip(values, numeric, strict=True) if ok), mode)
-                data = JointStateCdr(names, len(names)).encode(stamp_ns, values)
+            except struct.error:  # a field that held a number holds none now:
+                self._signal_class = None  # state_signals looks at the fields again
+                self._publish_state(t, stamp_ns, mode)
+                return
             self._state_pub.publish(data)
             self._last_state = StateSignals(stamp_ns, names, values)
             self.states_published += 1
