@@ -183,6 +183,7 @@ class ControllerNode(Node):
         self._apply_plan: Callable[[CubicPlan], None] | None = None
         self.plan: CubicPlan | None = None  # the plan in force (what the supervisor checks)
         self.plans_received = 0
+        self.last_trajectory: TrajectoryKnots | None = None  # the latest plan taken, as sent
         self.supervisor = SafetySupervisor(self.config.supervisor, transmission)
         self._last_t = 0.0
         self._last_stamp: int | None = None
@@ -295,10 +296,12 @@ class ControllerNode(Node):
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
-            self._pending_plan = knots_to_plan(TrajectoryKnots.from_msg(msg))
+            knots = TrajectoryKnots.from_msg(msg)
+            self._pending_plan = knots_to_plan(knots)
         except (MessageFormatError, PlanningError) as err:
             self.get_logger().error(f"trajectory rejected: {err}")
             return
+        self.last_trajectory = knots
         self.plans_received += 1
 
     def control(self, t: float, dt: float, measurement: Measurement) -> float:

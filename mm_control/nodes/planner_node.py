@@ -99,6 +99,7 @@ class PlannerNode(Node):
         self.plan: CubicPlan | None = None
         self._bad_feedback_log = LogThrottle(5.0)
         self.plans_published = 0
+        self.last_trajectory: TrajectoryKnots | None = None  # the latest plan sent
         self.rejected: list[str] = []
         self._latest_feedback_ns: int | None = None
         self._measured_phi: float | None = None
@@ -198,7 +199,10 @@ class PlannerNode(Node):
 
     def _publish(self, plan: CubicPlan) -> None:
         self.plan = plan
-        self._pub.publish(plan_to_knots(plan).to_msg())
+        msg = plan_to_knots(plan).to_msg()
+        self._pub.publish(msg)
+        # (as a subscriber reads it back: a later plan may replace it unread, depth 1)
+        self.last_trajectory = TrajectoryKnots.from_msg(msg)
         self.plans_published += 1
 
 

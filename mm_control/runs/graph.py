@@ -151,9 +151,11 @@ class LockstepGraph:
         planner = self.planner
         if planner.plans_published + len(planner.rejected) < self._expected_plans:
             return False
-        # every controller node takes the plan (for its supervisor), not only the followers
+        # Every controller node takes the plan (for its supervisor), not only the followers.
+        # The latest plan, not a count: the topic keeps one message, so a plan replaced
+        # before a controller took it is never received (seen: a hang a few runs in ten).
         return all(
-            f.plans_received >= planner.plans_published for f in (self.tracking, self.balancing)
+            f.last_trajectory == planner.last_trajectory for f in (self.tracking, self.balancing)
         )
 
     def _on_sample(self, plant: JointPlant) -> bool:
