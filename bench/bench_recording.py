@@ -38,22 +38,16 @@ def run(seconds: float, bag: Path | None, tag: str, executor: str) -> tuple[floa
     ns = f"/bench_rec_{tag}"
     extra = []
     if bag is not None:
-        extra.append(
-            RecorderNode(
-                namespace=ns,
-                parameter_overrides=[
-                    Parameter("output", value=str(bag)),
-                    Parameter("use_sim_time", value=True),
-                ],
-            )
-        )
+        recorder = [Parameter("output", value=str(bag)), Parameter("use_sim_time", value=True)]
+        # built by the graph, so it is on the graph's intra-process bus
+        extra.append(lambda: RecorderNode(namespace=ns, parameter_overrides=recorder))
     graph = LockstepGraph(scenario, namespace=ns, extra_nodes=extra, executor=executor)
     try:
         graph.run()
     finally:
         graph.shutdown()
-    written = extra[0].bag.message_count if extra else 0
-    return graph.wall_time, written
+    written = graph.nodes[-1].bag.message_count if extra else 0
+    return graph.lockstep_wall_time, written
 
 
 def main() -> int:

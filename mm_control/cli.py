@@ -63,7 +63,8 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
                 params.append(Parameter("topics", value=list(spec.record.topics)))
             if spec.record.topic_regex:
                 params.append(Parameter("topic_regex", value=spec.record.topic_regex))
-            extra.append(RecorderNode(parameter_overrides=params))
+            # (built by the graph: on its intra-process bus)
+            extra.append(lambda: RecorderNode(parameter_overrides=params))
         graph = LockstepGraph(
             spec.scenario,
             params_file=str(spec.controller_config),

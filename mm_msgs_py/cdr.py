@@ -139,12 +139,21 @@ def clock_cdr(stamp_ns: int) -> bytes:
     return _TIME.pack(CDR_LE, sec, nanosec)
 
 
+def clock_from_cdr(data: bytes) -> int:
+    """``rosgraph_msgs/Clock.clock`` of CDR bytes (either byte order) [ns]."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise CdrFormatError(f"{len(data)} bytes are not a CDR rosgraph_msgs/Clock")
+    sec, nanosec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+    return sec * _NS + nanosec
+
+
 __all__ = [
     "CDR_LE",
     "CdrFormatError",
     "JointStateCdr",
     "aligned",
     "clock_cdr",
+    "clock_from_cdr",
     "float64_cdr",
     "float64_from_cdr",
 ]

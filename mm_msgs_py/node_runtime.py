@@ -10,6 +10,7 @@ and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_clean
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import inspect
 import json
@@ -138,10 +139,13 @@ class ProcessSpinner:
     POLL_SLICE = 0.005  # s wall between turns of the polled nodes' executor
     CHECK_PERIOD = 0.02  # s wall between checks for shutdown and a finished node
 
-    def __init__(self, nodes: Sequence[Any]) -> None:
+    def __init__(self, nodes: Sequence[Any], bus: Any = None) -> None:
+        """``bus``: the nodes' ``intra_process.IntraProcess`` (None: they have none); a drain
+        it cut short ends the slice, and the spin goes on with it between executor events."""
         from rclpy.executors import SingleThreadedExecutor
 
         self.nodes = list(nodes)
+        self.bus = bus
         polled = [n for n in self.nodes if getattr(n, "polls_subscriptions", False)]
         others = [n for n in self.nodes if n not in polled]
         self.executor = cheapest_executor() if others else None
@@ -159,6 +163,8 @@ class ProcessSpinner:
             callbacks = getattr(node, "finish_callbacks", None)
             if callbacks is not None:
                 callbacks.append(self._mark_done)
+        if bus is not None:
+            bus.on_backlog.append(self._mark_done)
 
     def _mark_done(self) -> None:
         if self._slice is not None and not self._slice.done():
@@ -176,7 +182,7 @@ class ProcessSpinner:
     def spin(self) -> None:
         import rclpy
 
-        ok, executor, polled = rclpy.ok, self.executor, self.polled
+        ok, executor, polled, bus = rclpy.ok, self.executor, self.polled, self.bus
         if executor is None:  # only polled nodes (the recorder alone): its timers wake it
             while ok() and not self._finished():
                 polled.spin_once(timeout_sec=0.1)
@@ -184,13 +190,19 @@ class ProcessSpinner:
         # spin_until_future_complete runs events until the timeout (or a node finishing)
         # without returning to Python between them: 18 % less CPU than a spin_once loop in
         # mm_stack at 1 kHz (699 -> 555-577 us a period)
-        if polled is None:
-            while ok() and not self._finished():
-                self._spin_slice(self.CHECK_PERIOD)
-            return
+        seconds = self.CHECK_PERIOD if polled is None else self.POLL_SLICE
+        next_poll = time.monotonic()
         while ok() and not self._finished():
-            self._spin_slice(self.POLL_SLICE)
-            polled.spin_once(timeout_sec=0.0)
+            if bus is not None and bus.backlog:  # (lockstep: samples for more than BUDGET)
+                bus.resume()
+                executor.spin_once(timeout_sec=0.0)  # a ready timer or message in between
+            else:
+                self._spin_slice(seconds)
+            if polled is not None and time.monotonic() >= next_poll:
+                next_poll = time.monotonic() + self.POLL_SLICE
+                polled.spin_once(timeout_sec=0.0)
+        if bus is not None and ok():  # a node finished: what its last sample said is heard
+            bus.flush()
 
     def shutdown(self) -> None:
         for executor in (self.executor, self.polled):
@@ -201,19 +213,68 @@ class ProcessSpinner:
                 executor.shutdown()
 
 
+class ShutdownGuard:
+    """Ends the process if it is still there ``grace`` s after rclpy's context shut down.
+
+    A node must stop on SIGINT/SIGTERM. rclpy's signal handler shuts the context down and the
+    spin returns; the teardown after it (executors, nodes, rcl) has once, on a loaded machine,
+    not come back in 10 s (a planner process, not reproduced in 18 tries on a quiet one). A
+    daemon thread watches the context; once it is down, and the process still runs ``grace``
+    s later, the thread prints every thread's stack (to find the cause) and exits with
+    ``EXIT_OK``: the signal asked for the stop. Should the thread itself not get to run (the
+    GIL held by a stuck call), faulthandler ends the process 3 s later with code 1.
+    """
+
+    def __init__(self, context: Any, grace: float) -> None:
+        import threading
+
+        self.context, self.grace = context, grace
+        threading.Thread(target=self._watch, name="mm_arm_shutdown_guard", daemon=True).start()
+
+    def _watch(self) -> None:
+        import faulthandler
+
+        while self.context.ok():
+            time.sleep(0.2)
+        time.sleep(self.grace)
+        faulthandler.dump_traceback_later(3.0, exit=True)
+        print(
+            f"[mm_arm] still shutting down {self.grace:g} s after the context did: exiting now "
+            "(the stacks below show where it was)",
+            file=sys.stderr,
+            flush=True,
+        )
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(EXIT_OK)
+
+
+SHUTDOWN_GRACE = 6.0  # s after the context is down (mm_arm up sends SIGKILL at 10 s)
+RECORDER_SHUTDOWN_GRACE = 25.0  # s: a recorder writes its last chunk and index first (30 s)
+
+
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """Init rclpy with ``args`` (None: sys.argv), build the node, spin it to the end."""
     return run_nodes([node_factory], args)
 
 
-def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] | None) -> int:
+def run_nodes(
+    node_factories: Sequence[Callable[[], Any]],
+    args: Sequence[str] | None,
+    intra_process: bool | None = None,
+) -> int:
     """Several nodes in one process on one executor, as a component container holds them:
     each is built in turn (a configuration error in any stops all, exit 2) and they spin
-    until a signal, or until one of them is ``finished`` (the plant at its duration)."""
+    until a signal, or until one of them is ``finished`` (the plant at its duration).
+
+    ``intra_process`` (None: when there are several nodes): their per-sample topics go
+    between them over ``mm_msgs_py.intra_process`` instead of the middleware, and the nodes
+    on sim time follow its ``/clock``."""
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
+    from mm_msgs_py import intra_process as bus_module
     from mm_msgs_py.parameters import composed_nodes
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
@@ -238,14 +299,22 @@ def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] |
         return EXIT_CONFIG_ERROR
     try:
         _RCLPY_UP[0] = True
-        with composed_nodes():  # (a typo is what no node of the process declares)
-            for factory in node_factories:
+        if intra_process is None:
+            intra_process = len(node_factories) > 1
+        bus = bus_module.IntraProcess() if intra_process else None
+        with composed_nodes(), bus_module.enabled(bus) if bus else contextlib.nullcontext():
+            for factory in node_factories:  # (a typo is what no node of the process declares)
                 nodes.append(factory())
+        if bus is not None:
+            for node in nodes:
+                bus.follow_clock(node)
+        recorder = any(getattr(n, "polls_subscriptions", False) for n in nodes)
+        ShutdownGuard(nodes[0].context, RECORDER_SHUTDOWN_GRACE if recorder else SHUTDOWN_GRACE)
         # What exists now lives as long as the nodes: keep it out of the collector's way (full
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
         gc.collect()
         gc.freeze()
-        executor = ProcessSpinner(nodes)
+        executor = ProcessSpinner(nodes, bus)
         executor.spin()
     except (ParameterError, ParameterException) as err:  # (rclpy's: a value of another type)
         print(f"[mm_arm] configuration error: {err}", file=sys.stderr)

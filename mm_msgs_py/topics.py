@@ -87,6 +87,19 @@ TOPIC_TYPES: dict[str, str] = {
     BALANCING_SAFETY: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
+# The per-sample topics (one message a control period, sent as CDR bytes): between the nodes
+# of one process they go over mm_msgs_py.intra_process instead of the middleware.
+SAMPLE_TOPICS: tuple[str, ...] = (
+    CLOCK,
+    MOTOR_FEEDBACK,
+    GROUND_TRUTH,
+    MICRO_VOLTAGE_COMMAND,
+    MACRO_VOLTAGE_COMMAND,
+    MASS_ESTIMATE,
+    TRACKING_STATE,
+    BALANCING_STATE,
+)
+
 
 def message_class(type_name: str) -> Any:
     """Import and return the message class for ``"package/msg/Name"`` (needs the ROS msgs)."""

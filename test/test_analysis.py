@@ -390,27 +390,32 @@ def test_analysis_and_plots_do_not_import_ros() -> None:
 
 
 # --- a bag the recorder wrote from the ROS graph ---------------------------------------------
+@pytest.mark.parametrize("path", ["middleware", "intra_process"])
 def test_a_bag_recorded_from_the_ros_graph_gives_the_graphs_own_signals(
-    ros, namespace, tmp_path
+    ros, namespace, tmp_path, path
 ) -> None:
-    """The real nodes in lockstep with mm_recorder (raw CDR from DDS, log time = sim time): the
-    analysis' signals on the sample grid are the graph's own record of the run, exactly."""
+    """The real nodes in lockstep with mm_recorder (raw CDR from DDS or from the graph's
+    intra-process bus, log time = sim time): the analysis' signals on the sample grid are the
+    graph's own record of the run, exactly."""
     from rclpy.parameter import Parameter
 
     from mm_control.bags.recorder_node import RecorderNode
     from mm_control.runs.graph import LockstepGraph
 
     bag = tmp_path / "graph"
-    recorder = RecorderNode(
-        parameter_overrides=[
-            Parameter("output", value=str(bag)),
-            Parameter("use_sim_time", value=True),
-        ],
-        namespace=namespace,
-    )
-    graph = LockstepGraph(
-        chapter5_move(1.0, hold=0.5), namespace=namespace, extra_nodes=[recorder]
-    )
+
+    def recorder() -> RecorderNode:
+        return RecorderNode(
+            parameter_overrides=[
+                Parameter("output", value=str(bag)),
+                Parameter("use_sim_time", value=True),
+            ],
+            namespace=namespace,
+        )
+
+    # a node made before the graph is outside its bus; one the graph makes is on it
+    extra = recorder() if path == "middleware" else recorder
+    graph = LockstepGraph(chapter5_move(1.0, hold=0.5), namespace=namespace, extra_nodes=[extra])
     try:
         result = graph.run(timeout=120.0)
         for _ in range(20):  # let the last samples reach the recorder

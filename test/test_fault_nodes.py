@@ -205,9 +205,9 @@ def test_inject_fault_by_parameter_validates_and_a_rejection_changes_nothing(tmp
     lost = plant.faults.lost_samples
     assert 60 <= lost <= 120  # 0.3 of 300 samples
     assert plant.feedback_published + lost == plant.samples_published
-    # every delivered sample was answered (but the final one, after the end), and the lost
-    # ones were stepped through with the commands held
-    assert graph.tracking.answered == plant.feedback_published - 1
+    # every delivered sample was answered (the final one too: the graph delivers what is
+    # queued when the plant ends), and the lost ones were stepped through, commands held
+    assert graph.tracking.answered == plant.feedback_published
     assert [e for _, e, _ in listener.faults] == ["start", "end"]
 
 

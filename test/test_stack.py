@@ -76,7 +76,9 @@ def test_the_stack_runs_a_lockstep_graph_in_one_process_and_records_it(namespace
     counts = published(err)
     ns = namespace.rstrip("/")
     assert counts[f"{ns}/{topics.GROUND_TRUTH}"] == 1501  # samples 0 .. 1500
-    assert counts[f"{ns}/{topics.MICRO_VOLTAGE_COMMAND}"] == 1500  # each answered once
+    # each answered once, the last one too: what the nodes have sent each other when the
+    # plant finishes is delivered before the stack ends (the intra-process bus)
+    assert counts[f"{ns}/{topics.MICRO_VOLTAGE_COMMAND}"] == 1501
     run = analysis.load_run(bag)
     assert run.message_counts[topics.MOTOR_FEEDBACK] == 1501
     # the plant's own section of config/plant.yaml applied, and the override on top of it

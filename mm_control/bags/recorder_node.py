@@ -66,6 +66,7 @@ from mm_control.bags.writer import (
     qos_from_rclpy,
 )
 from mm_msgs_py import topics
+from mm_msgs_py.intra_process import LocalSubscription, sample_subscription
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.parameters import INT64_MAX, declare, finish_parameters
 from mm_msgs_py.qos import qos_for
@@ -289,12 +290,15 @@ class RecorderNode(Node):
         self, msg_class: Any, resolved: str, qos: QoSProfile, record: bool = True
     ) -> Any:
         callback = functools.partial(self._on_callback, resolved if record else None)
-        return self.create_subscription(
-            msg_class, resolved, callback, qos, raw=True, callback_group=self._polled_group
+        # (a per-sample topic in a process with an intra-process bus: a bus subscription,
+        # whose callback queues the bytes for the next poll like the EventsExecutor's)
+        return sample_subscription(
+            self, msg_class, resolved, callback, qos, callback_group=self._polled_group
         )
 
     def _on_callback(self, topic: str | None, data: bytes) -> None:
-        """Only an executor that ignores callback groups (EventsExecutor) calls this.
+        """Only a bus subscription, or an executor that ignores callback groups
+        (EventsExecutor), calls this.
 
         Message-only (no MessageInfo: rclpy's EventsExecutor fails on raw subscriptions with
         a MessageInfo callback), so the reception time is the time of the call.
@@ -340,13 +344,15 @@ class RecorderNode(Node):
         batch, self._pending = self._pending, []
         received = self.received
         for topic, sub in self._recorded_subs.items():
+            if isinstance(sub, LocalSubscription):  # (its callback queued them already)
+                continue
             take = sub.handle.take_message
             msg_type = sub.msg_type
             with sub.handle:
                 while (taken := take(msg_type, True)) is not None:
                     batch.append((_received_ns(taken[1]), topic, taken[0]))
                     received[topic] += 1
-        if self._clock_sub is not None:
+        if self._clock_sub is not None and not isinstance(self._clock_sub, LocalSubscription):
             with self._clock_sub.handle:
                 while (taken := self._clock_sub.handle.take_message(ClockMsg, True)) is not None:
                     batch.append((_received_ns(taken[1]), None, taken[0]))

@@ -18,6 +18,7 @@ from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import CdrFormatError, float64_from_cdr
+from mm_msgs_py.intra_process import sample_subscription
 from mm_msgs_py.node_runtime import LogThrottle, run_node
 from mm_msgs_py.qos import qos_for
 
@@ -28,12 +29,12 @@ class BalancingNode(ControllerNode):
         self.law = self.pair.macro
         self.mass_estimate = self.config.initial_mass_estimate
         self.estimates_received = 0
-        self.create_subscription(
+        sample_subscription(  # raw: decoded from its bytes, no message object a period
+            self,
             Float64,
             topics.MASS_ESTIMATE,
             self._on_mass_estimate,
             qos_for(topics.MASS_ESTIMATE),
-            raw=True,  # decoded from its bytes: no message object a period
         )
         self._bad_estimate_log = LogThrottle(5.0)
         self.follows_plan = hasattr(self.law, "set_plan")  # chapter 3: the macro tracks too

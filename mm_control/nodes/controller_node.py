@@ -60,6 +60,7 @@ from mm_control.laws.supervisor import OK, ZEROED, SafetySupervisor, Verdict
 from mm_control.nodes.planner_node import knots_to_plan
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import JointStateCdr, float64_cdr
+from mm_msgs_py.intra_process import sample_publisher, sample_subscription
 from mm_msgs_py.messages import (
     MessageFormatError,
     MotorFeedback,
@@ -190,10 +191,11 @@ class ControllerNode(Node):
         self.answered = 0
         self.states_published = 0
         self.ignored_repeats = 0
-        self._command_pub = self.create_publisher(
-            Float64, command_topic, publisher_qos_for(command_topic)
+        # (per-sample topics: between the nodes of one process over the intra-process bus)
+        self._command_pub = sample_publisher(
+            self, Float64, command_topic, publisher_qos_for(command_topic)
         )
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STREAM_PUBLISHER_QOS)
+        self._state_pub = sample_publisher(self, JointState, STATE_TOPIC, STREAM_PUBLISHER_QOS)
         self._safety_pub = self.create_publisher(DiagnosticArray, SAFETY_TOPIC, LATCHED_QOS)
         serve_trigger(self, "~/reset_supervisor", self.reset_supervisor)
         self.create_subscription(
@@ -207,12 +209,12 @@ class ControllerNode(Node):
         self._signal_names: tuple[str, ...] = ()
         # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
         # a Python JointState (tens of us): this callback runs every period in both nodes
-        self.create_subscription(
+        sample_subscription(
+            self,
             JointState,
             topics.MOTOR_FEEDBACK,
             self._on_feedback,
             qos_for(topics.MOTOR_FEEDBACK),
-            raw=True,
         )
 
     def published_counts(self) -> dict[str, int]:

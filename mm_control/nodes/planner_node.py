@@ -38,6 +38,7 @@ from mm_control.laws.planner import (
     replan,
 )
 from mm_msgs_py import topics
+from mm_msgs_py.intra_process import end_subscription, sample_subscription
 from mm_msgs_py.messages import (
     MessageFormatError,
     TrajectoryKnots,
@@ -106,12 +107,12 @@ class PlannerNode(Node):
         self._pub = self.create_publisher(
             JointTrajectory, topics.TRAJECTORY, qos_for(topics.TRAJECTORY)
         )
-        self._feedback_sub: Any = self.create_subscription(
+        self._feedback_sub: Any = sample_subscription(
+            self,
             JointState,
             topics.MOTOR_FEEDBACK,
             self._on_feedback,
             qos_for(topics.MOTOR_FEEDBACK),
-            raw=True,
         )
         self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
         # The tracking controller's supervisor: after a trip the arm holds elsewhere than the
@@ -155,7 +156,7 @@ class PlannerNode(Node):
         if self._clock_tells_plant_time(fb.stamp_ns):
             # the node clock is plant time from now on: this subscription (a wake-up every
             # sample, 17-25 % of a core at 1 kHz in real time) has done its job
-            self.destroy_subscription(self._feedback_sub)
+            end_subscription(self, self._feedback_sub)
             self._feedback_sub = None
 
     def _clock_tells_plant_time(self, stamp_ns: int) -> bool:

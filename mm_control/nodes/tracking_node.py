@@ -18,6 +18,7 @@ from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import float64_cdr
+from mm_msgs_py.intra_process import sample_publisher
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.qos import publisher_qos_for
 
@@ -26,8 +27,8 @@ class TrackingNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mm_tracking_controller", topics.MICRO_VOLTAGE_COMMAND, **kwargs)
         self.law = self.pair.micro
-        self._mass_pub = self.create_publisher(
-            Float64, topics.MASS_ESTIMATE, publisher_qos_for(topics.MASS_ESTIMATE)
+        self._mass_pub = sample_publisher(
+            self, Float64, topics.MASS_ESTIMATE, publisher_qos_for(topics.MASS_ESTIMATE)
         )
         self.follow_trajectory(self.law.set_plan)
 

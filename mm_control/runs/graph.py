@@ -14,8 +14,9 @@ truth) and the tracking node's state, paired by stamp.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,7 @@ from mm_control.runs.closed_loop import ClosedLoopResult, hardware_limits
 from mm_control.runs.scenario_run import GOAL_LEAD, plant_values
 from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
+from mm_msgs_py.intra_process import IntraProcess, enabled, subscriptions_on
 from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp
 from mm_msgs_py.qos import qos_for
 from mm_sim.model.plant import JointPlant
@@ -87,8 +89,12 @@ class LockstepGraph:
         executor: str = "events",
         plant_overrides: dict[str, Any] | None = None,
         controller_overrides: dict[str, Any] | None = None,
-        extra_nodes: Sequence[Node] = (),
+        extra_nodes: Sequence[Node | Callable[[], Node]] = (),
+        intra_process: bool = True,
     ) -> None:
+        """``extra_nodes``: nodes, or what builds them (built on the graph's intra-process bus,
+        so a recorder there hears the per-sample topics without the middleware);
+        ``intra_process``: False sends every topic between the nodes over the middleware."""
         self.scenario = scenario
         # (the same values as the ROS-free scenario_run.run_spec gives the model)
         plant_params = {
@@ -101,28 +107,36 @@ class LockstepGraph:
             Parameter(k, value=v) for k, v in (controller_overrides or {}).items()
         ]
         ns = {"namespace": namespace} if namespace else {}
-        self.planner = PlannerNode(parameter_overrides=sim_time, **ns)
-        self.tracking = TrackingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
-        self.balancing = BalancingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
-        self.driver = ScenarioDriver(**ns)
-        # The plant starts once every feedback listener here is matched, so each gets
-        # sample 0 itself (the same run then records the same stream).
-        listeners = [self.planner, self.tracking, self.balancing, *extra_nodes]
-        plant_params["min_feedback_subscribers"] = sum(
-            any(sub.topic_name.endswith("/" + topics.MOTOR_FEEDBACK) for sub in n.subscriptions)
-            for n in listeners
-        )
-        self.plant = PlantNode(
-            parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()], **ns
-        )
+        self.bus = IntraProcess() if intra_process else None
+        with enabled(self.bus) if self.bus else contextlib.nullcontext():
+            self.planner = PlannerNode(parameter_overrides=sim_time, **ns)
+            self.tracking = TrackingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
+            self.balancing = BalancingNode(
+                cli_args=cli, parameter_overrides=controller_params, **ns
+            )
+            self.driver = ScenarioDriver(**ns)
+            extras = [n if isinstance(n, Node) else n() for n in extra_nodes]
+            # The plant starts once every feedback listener here is matched, so each gets
+            # sample 0 itself (the same run then records the same stream).
+            listeners = [self.planner, self.tracking, self.balancing, *extras]
+            plant_params["min_feedback_subscribers"] = sum(
+                subscriptions_on(n, topics.MOTOR_FEEDBACK) > 0 for n in listeners
+            )
+            self.plant = PlantNode(
+                parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()], **ns
+            )
         self.nodes: list[Node] = [
             self.plant,
             self.planner,
             self.tracking,
             self.balancing,
             self.driver,
-            *extra_nodes,
+            *extras,
         ]
+        if self.bus is not None:
+            for node in self.nodes:
+                self.bus.follow_clock(node)
+            self.bus.on_backlog.append(self._wake_runner)
         self.executor = make_executor(executor)
         # A node with ``pump()`` (the recorder) is served by this runner instead of the
         # executor: its subscriptions are read in batches, at no executor cost per message.
@@ -142,7 +156,8 @@ class LockstepGraph:
         self._tracking_rows: dict[int, tuple[float, float, float, float]] = {}
         self._state_index: list[int] | None = None
         self.plant.on_sample = self._on_sample
-        self.wall_time = 0.0
+        self.wall_time = 0.0  # s wall of run(), start-up included
+        self.lockstep_wall_time = 0.0  # s wall from sample 0 to the end (a speed measure)
 
     # --- events and recording (called by the plant before each sample) ----------------------
     def _plans_settled(self) -> bool:
@@ -233,12 +248,22 @@ class LockstepGraph:
                 self.spin_once(0.1)
             else:
                 self._spin_slice()
-        self.wall_time = time.perf_counter() - wall0
+        if self.bus is not None:
+            self.bus.flush()  # (the last sample's messages, to the nodes that record them)
+        end = time.perf_counter()
+        self.wall_time = end - wall0
+        self.lockstep_wall_time = end - self.plant.started_at
         return self._result()
 
     def spin_once(self, timeout: float = 0.1) -> None:
-        """One executor step; then release a held-back sample once its plans are in place."""
-        self.executor.spin_once(timeout_sec=timeout)
+        """One executor step (or, when the bus cut a drain short, the drain's next part and
+        an executor event if one is ready); then release a held-back sample once its plans
+        are in place."""
+        if self.bus is not None and self.bus.backlog:
+            self.bus.resume()
+            self.executor.spin_once(timeout_sec=0.0)
+        else:
+            self.executor.spin_once(timeout_sec=timeout)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
         self._pump()
@@ -247,8 +272,12 @@ class LockstepGraph:
         """Events until the plant holds a sample back or finishes, or PUMP_PERIOD passes,
         without returning to Python between them (spin_until_future_complete): cheaper than
         a spin_once per event, and the same events in the same order."""
-        self._wake = Future()  # (one a call: each call adds a done-callback to it)
-        self.executor.spin_until_future_complete(self._wake, timeout_sec=PUMP_PERIOD)
+        if self.bus is not None and self.bus.backlog:
+            self.bus.resume()
+            self.executor.spin_once(timeout_sec=0.0)
+        else:
+            self._wake = Future()  # (one a call: each call adds a done-callback to it)
+            self.executor.spin_until_future_complete(self._wake, timeout_sec=PUMP_PERIOD)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
         self._pump()

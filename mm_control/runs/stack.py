@@ -1,6 +1,6 @@
 """``mm_stack``: the joint's whole stack as separate nodes in one process, on one executor.
 
-    mm_stack [--record DIR] [--no-planner] [--ros-args ...]
+    mm_stack [--record DIR] [--no-planner] [--no-intra-process] [--ros-args ...]
     ros2 run mm_arm mm_stack --ros-args --params-file config/plant.yaml \
         --params-file config/controllers.yaml -p mode:=realtime
 
@@ -15,7 +15,11 @@ both controllers; ``-r __ns:=/joint4`` puts all in a namespace). An override no 
 stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all
 (the recorder: a SingleThreadedExecutor turned between its events, ``ProcessSpinner``),
 so a 1 kHz tick costs no inter-process wake-ups: in real time the commands of sample k reach
-the plant without a DDS round trip between processes.
+the plant without a DDS round trip between processes. The per-sample topics (feedback, ground
+truth, commands, states, estimate, ``/clock``) go between the nodes over the intra-process
+bus (``mm_msgs_py.intra_process``, what rclcpp's intra-process communication does), and
+to the middleware only when someone outside listens; ``--no-intra-process`` sends them over
+the middleware between the nodes too.
 
 The stack ends on SIGINT/SIGTERM, or when the plant reaches its ``duration``; each node's
 published counts are printed, as the standalone nodes do. A configuration error of any node
@@ -57,6 +61,11 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
     ap = argparse.ArgumentParser(prog="mm_stack", description=__doc__.splitlines()[0])
     ap.add_argument("--record", metavar="DIR", help="also run mm_recorder, writing the bag DIR")
     ap.add_argument("--no-planner", action="store_true", help="leave mm_planner out")
+    ap.add_argument(
+        "--no-intra-process",
+        action="store_true",
+        help="send the per-sample topics between the nodes over the middleware too",
+    )
     args = ap.parse_args(own)
     recorder = None
     if args.record is not None:
@@ -65,4 +74,4 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
         output = [Parameter("output", value=args.record)]
         recorder = lambda: recorder_class(parameter_overrides=output)  # noqa: E731
     factories = stack_factories(recorder, planner=not args.no_planner)
-    return run_nodes(factories, ["mm_stack", *ros_args])
+    return run_nodes(factories, ["mm_stack", *ros_args], intra_process=not args.no_intra_process)

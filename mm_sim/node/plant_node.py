@@ -42,6 +42,7 @@ from std_msgs.msg import Float64
 
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import CdrFormatError, clock_cdr, float64_from_cdr
+from mm_msgs_py.intra_process import sample_publisher, sample_subscription
 from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
 from mm_msgs_py.node_runtime import (
     LogThrottle,
@@ -142,11 +143,12 @@ class PlantNode(Node):
         self.on_sample: Callable[[JointPlant], bool | None] | None = None
         self.gated = False
 
-        self._feedback_pub = self.create_publisher(
-            JointState, topics.MOTOR_FEEDBACK, publisher_qos_for(topics.MOTOR_FEEDBACK)
+        # (per-sample topics: between the nodes of one process over the intra-process bus)
+        self._feedback_pub = sample_publisher(
+            self, JointState, topics.MOTOR_FEEDBACK, publisher_qos_for(topics.MOTOR_FEEDBACK)
         )
-        self._truth_pub = self.create_publisher(
-            JointState, topics.GROUND_TRUTH, publisher_qos_for(topics.GROUND_TRUTH)
+        self._truth_pub = sample_publisher(
+            self, JointState, topics.GROUND_TRUTH, publisher_qos_for(topics.GROUND_TRUTH)
         )
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS)
@@ -156,23 +158,23 @@ class PlantNode(Node):
         )
         serve_trigger(self, "~/reset_amplifier", self.reset_amplifiers)
         self._clock_pub = (
-            self.create_publisher(Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK))
+            sample_publisher(self, Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK))
             if self.mode == "lockstep"
             else None
         )
-        self.create_subscription(
+        sample_subscription(
+            self,
             Float64,
             topics.MICRO_VOLTAGE_COMMAND,
             self._on_micro,
             qos_for(topics.MICRO_VOLTAGE_COMMAND),
-            raw=True,
         )
-        self.create_subscription(
+        sample_subscription(
+            self,
             Float64,
             topics.MACRO_VOLTAGE_COMMAND,
             self._on_macro,
             qos_for(topics.MACRO_VOLTAGE_COMMAND),
-            raw=True,
         )
         # The per-sample messages go out as CDR bytes (mm_msgs_py.cdr): no message objects on
         # the hot path; the last feedback is kept for a lockstep re-send.
@@ -185,6 +187,7 @@ class PlantNode(Node):
         self.samples_published = 0  # samples sent (each has a /clock tick in lockstep)
         self.truth_published = 0
         self.started = False
+        self.started_at = math.nan
         self._created = time.monotonic()
         self._last_wait_log = 0.0
         self._bad_commands = BadCommandLog(self.get_logger(), self.params.amplifier.max_voltage)
@@ -352,6 +355,7 @@ class PlantNode(Node):
 
     def _start(self, why: str) -> None:
         self.started = True
+        self.started_at = time.perf_counter()  # (for runners: wall time from sample 0)
         self.get_logger().info(f"{why} {self.mode} at t=0")
         self.stepping.start()
 

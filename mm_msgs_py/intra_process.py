@@ -1,0 +1,287 @@
+"""Per-sample messages between the nodes of one process, without the middleware.
+
+    with intra_process.enabled() as bus:      # mm_stack, the in-process lockstep graph
+        nodes = [factory() for factory in factories]
+    ...  # spin them (node_runtime.ProcessSpinner resumes the bus when it has a backlog)
+
+rclcpp's nodes in one process hand each other messages directly (intra-process
+communication); rclpy has no such thing, so in ``mm_stack`` every sample went through Fast DDS
+between nodes of the same process: ~20 us a publication and ~45 us of executor work a delivery,
+13 of them a 1 kHz period. This module does for the per-sample topics
+(``topics.SAMPLE_TOPICS``, all sent as CDR bytes) what rclcpp does:
+
+- ``sample_publisher`` makes the node's rclpy publisher as always (the topic, its type and QoS
+  are in the ROS graph as when the node runs alone) and wraps it: ``publish(data)`` writes the
+  bytes to the middleware only when a subscriber outside this process's bus listens (a
+  ``ros2 topic echo``, a recorder in another process; looked at every ``LISTENER_CHECK`` s),
+  then hands them to every bus subscription of the topic.
+- ``sample_subscription`` on such a topic is a bus subscription: its callback gets the bytes
+  a publisher of this process sent. It is not a DDS reader: ``ros2 topic info`` does not list
+  it, and a publisher of the topic in another process is not heard by it (in ``mm_stack`` the
+  plant and both controllers are in the process; ``--no-intra-process`` puts everything back
+  on the middleware).
+
+Order. Deliveries go through one FIFO, drained by the outermost ``publish`` (a callback that
+publishes only queues): no recursion, every message in publication order, none dropped, the
+same order in every run. A drain stops after ``BUDGET`` s with the rest queued (a lockstep
+graph would otherwise run its whole duration inside its first publication, its timers and
+services starved); ``backlog`` then says so, the ``on_backlog`` callbacks are called (a
+spinner ends its slice) and ``resume()`` goes on.
+
+Outside ``enabled`` both functions give the plain rclpy publisher and raw subscription.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from mm_msgs_py import topics
+from mm_msgs_py.cdr import clock_from_cdr
+
+BUDGET = 0.002  # s wall: a drain's longest run before the executor gets its turn
+# s wall between looks for a subscriber outside the bus: one matched later misses at most this
+# much of what it would have received (its discovery takes seconds)
+LISTENER_CHECK = 0.05
+
+Reader = Callable[[bytes], None]
+
+
+class LocalSubscription:
+    """A bus subscription (``topic_name`` resolved; ``destroy()`` ends it)."""
+
+    def __init__(self, bus: IntraProcess, node: Any, topic_name: str, callback: Reader) -> None:
+        self.bus, self.node, self.topic_name, self.callback = bus, node, topic_name, callback
+
+    def destroy(self) -> None:
+        self.bus.unsubscribe(self)
+
+
+class LocalPublisher:
+    """An rclpy publisher whose bytes also go to the bus subscriptions of its topic.
+
+    ``get_subscription_count()`` counts both, as the node's peers see it (the plant waits for
+    its listeners with it).
+    """
+
+    def __init__(self, bus: IntraProcess, publisher: Any) -> None:
+        self.bus = bus
+        self.publisher = publisher
+        self.topic_name: str = publisher.topic_name
+        self._readers = bus.readers(self.topic_name)  # (the bus's own list: kept up to date)
+        self._dds_count = publisher.get_subscription_count
+        self._listened = False  # a subscriber outside the bus was matched at the last look
+        self._next_look = 0.0
+
+    def publish(self, data: bytes) -> None:
+        # Whether one outside listens, looked at every LISTENER_CHECK s (a look costs more
+        # than the rest of this call). The middleware first: a drain started below may
+        # publish later samples, which an outside listener must receive after this one.
+        now = time.monotonic()
+        if now >= self._next_look:
+            self._next_look = now + LISTENER_CHECK
+            self._listened = self._dds_count() > 0
+        if self._listened:
+            self.publisher.publish(data)
+        if self._readers:
+            self.bus.post(self._readers, data)
+
+    def get_subscription_count(self) -> int:
+        self._next_look = 0.0  # (someone asks: a publish now looks again)
+        return self._dds_count() + len(self._readers)
+
+    def destroy(self) -> None:
+        self.publisher.destroy()
+
+
+class IntraProcess:
+    """The bus of one process: bus subscriptions by resolved topic, and the delivery FIFO."""
+
+    def __init__(self) -> None:
+        self._readers: dict[str, list[Reader]] = {}
+        self._subscriptions: list[LocalSubscription] = []
+        self._queue: deque[tuple[list[Reader], bytes]] = deque()
+        self._draining = False
+        self.on_backlog: list[Callable[[], None]] = []
+        self.delivered = 0
+        self._sim_clocks: list[Any] = []  # the clocks of the nodes on sim time (follow_clock)
+
+    # --- topology ------------------------------------------------------------------------
+    def readers(self, topic_name: str) -> list[Reader]:
+        return self._readers.setdefault(topic_name, [])
+
+    def subscribe(self, node: Any, topic_name: str, callback: Reader) -> LocalSubscription:
+        sub = LocalSubscription(self, node, topic_name, callback)
+        self._subscriptions.append(sub)
+        self.readers(topic_name).append(callback)
+        return sub
+
+    def unsubscribe(self, sub: LocalSubscription) -> None:
+        if sub in self._subscriptions:
+            self._subscriptions.remove(sub)
+            self._readers[sub.topic_name].remove(sub.callback)
+
+    def subscriptions_of(self, node: Any) -> list[LocalSubscription]:
+        """The node's bus subscriptions (``node.subscriptions`` lists only its DDS ones)."""
+        return [s for s in self._subscriptions if s.node is node]
+
+    # --- delivery ------------------------------------------------------------------------
+    @property
+    def backlog(self) -> bool:
+        """Messages are queued and no drain is running: ``resume()`` delivers them."""
+        return bool(self._queue) and not self._draining
+
+    def post(self, readers: list[Reader], data: bytes) -> None:
+        self._queue.append((readers, data))
+        if not self._draining:
+            self.resume()
+
+    def resume(self, budget: float = BUDGET) -> None:
+        """Deliver queued messages in order (those their callbacks publish too) for up to
+        ``budget`` s; what is left waits for the next ``resume``."""
+        if self._draining:
+            return
+        self._draining = True
+        queue, clock = self._queue, time.perf_counter
+        deadline = clock() + budget
+        try:
+            while queue:
+                readers, data = queue.popleft()
+                for reader in tuple(readers):  # (a callback may unsubscribe itself)
+                    reader(data)
+                self.delivered += 1
+                if clock() > deadline:
+                    break
+        finally:
+            self._draining = False
+        if queue:
+            for callback in self.on_backlog:
+                callback()
+
+    def flush(self) -> None:
+        """Deliver everything queued (at the end of a run: the last sample's messages)."""
+        self.resume(budget=math.inf)
+
+    # --- sim time -----------------------------------------------------------------------
+    def follow_clock(self, node: Any) -> bool:
+        """A node on sim time: its clock follows the ``/clock`` of this bus instead of rclpy's
+        own ``/clock`` subscription (an executor delivery and a message object per sample and
+        node). False (nothing changed) if the node is not on sim time, or this rclpy's
+        TimeSource is not what it was written against."""
+        source = getattr(node, "_time_source", None)
+        dds = getattr(source, "_clock_sub", None)
+        clocks = getattr(source, "_associated_clocks", None)
+        if dds is None or not isinstance(clocks, set) or isinstance(dds, LocalSubscription):
+            return False
+        node.destroy_subscription(dds)
+        # TimeSource sees a subscription still there: it makes no other while sim time is on
+        # (if use_sim_time is turned off and on at run time, it makes its own again)
+        source._clock_sub = LocalSubscription(self, node, topics.CLOCK, _noop)  # (a marker)
+        if not self._sim_clocks:  # one decode for every node
+            self.subscribe(self, node.resolve_topic_name(topics.CLOCK), self._on_clock)
+        self._sim_clocks.append((source, clocks))
+        return True
+
+    def _on_clock(self, data: bytes) -> None:
+        from rclpy.clock import ClockType
+        from rclpy.time import Time
+
+        now = Time(nanoseconds=clock_from_cdr(data), clock_type=ClockType.ROS_TIME)
+        for source, clocks in self._sim_clocks:
+            source._last_time_set = now  # (what a clock attached later starts from)
+            for clock in clocks:
+                clock.set_ros_time_override(now)
+
+
+def _noop(data: bytes) -> None:
+    return None
+
+
+_ACTIVE: list[IntraProcess] = []  # the bus nodes made now join (``enabled``)
+
+
+@contextlib.contextmanager
+def enabled(bus: IntraProcess | None = None) -> Iterator[IntraProcess]:
+    """Nodes made inside share ``bus`` (a new one if None) for their per-sample topics."""
+    bus = bus or IntraProcess()
+    _ACTIVE.append(bus)
+    try:
+        yield bus
+    finally:
+        _ACTIVE.remove(bus)
+
+
+def active_bus() -> IntraProcess | None:
+    return _ACTIVE[-1] if _ACTIVE else None
+
+
+def bus_of(node: Any) -> IntraProcess | None:
+    """The bus the node joined when it was made (None: plain rclpy)."""
+    return getattr(node, "_mm_intra_process", None)
+
+
+def _join(node: Any) -> IntraProcess | None:
+    if not hasattr(node, "_mm_intra_process"):
+        node._mm_intra_process = active_bus()
+    return node._mm_intra_process
+
+
+def _is_sample_topic(node: Any, topic_name: str) -> bool:
+    sample = {node.resolve_topic_name(t) for t in topics.SAMPLE_TOPICS}
+    return topic_name in sample
+
+
+def sample_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
+    """The node's publisher of a per-sample topic (CDR bytes): on the bus if it joined one."""
+    publisher = node.create_publisher(msg_type, topic, qos)
+    bus = _join(node)
+    if bus is None or not _is_sample_topic(node, publisher.topic_name):
+        return publisher
+    return LocalPublisher(bus, publisher)
+
+
+def sample_subscription(
+    node: Any, msg_type: Any, topic: str, callback: Reader, qos: Any, **kwargs: Any
+) -> Any:
+    """A raw subscription of the node (its callback gets CDR bytes): a bus subscription for
+    a per-sample topic if the node joined a bus, else rclpy's."""
+    bus = _join(node)
+    name = node.resolve_topic_name(topic)
+    if bus is None or not _is_sample_topic(node, name):
+        return node.create_subscription(msg_type, topic, callback, qos, raw=True, **kwargs)
+    return bus.subscribe(node, name, callback)
+
+
+def end_subscription(node: Any, subscription: Any) -> None:
+    """Destroy a subscription ``sample_subscription`` made, whichever kind it is."""
+    if isinstance(subscription, LocalSubscription):
+        subscription.destroy()
+    else:
+        node.destroy_subscription(subscription)
+
+
+def subscriptions_on(node: Any, topic: str) -> int:
+    """How many subscriptions the node has on ``topic`` (relative or absolute), bus ones too."""
+    name = node.resolve_topic_name(topic)
+    dds = sum(sub.topic_name == name for sub in node.subscriptions)
+    bus = bus_of(node)
+    return dds + (sum(s.topic_name == name for s in bus.subscriptions_of(node)) if bus else 0)
+
+
+__all__ = [
+    "BUDGET",
+    "IntraProcess",
+    "LocalPublisher",
+    "LocalSubscription",
+    "active_bus",
+    "bus_of",
+    "enabled",
+    "end_subscription",
+    "sample_publisher",
+    "sample_subscription",
+    "subscriptions_on",
+]

@@ -1,0 +1,194 @@
+"""The intra-process bus: per-sample messages between the nodes of one process.
+
+Order and budget on the bus alone; then real nodes: a subscriber outside the bus still gets
+every message over the middleware, a sim-time node's clock follows the bus's ``/clock``, and
+a lockstep graph gives the same physics on the bus as over the middleware.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_msgs_py import intra_process, topics
+from mm_msgs_py.cdr import clock_cdr, float64_cdr, float64_from_cdr
+from mm_msgs_py.intra_process import IntraProcess
+
+
+class FakePublisher:
+    """What LocalPublisher needs of an rclpy publisher (the bus logic without ROS)."""
+
+    def __init__(self, topic_name: str, outside: int = 0) -> None:
+        self.topic_name = topic_name
+        self.outside = outside
+        self.sent: list[bytes] = []
+
+    def get_subscription_count(self) -> int:
+        return self.outside
+
+    def publish(self, data: bytes) -> None:
+        self.sent.append(data)
+
+
+def test_messages_a_callback_publishes_are_delivered_after_the_current_one_in_order():
+    bus = IntraProcess()
+    seen: list[tuple[str, float]] = []
+    ping = intra_process.LocalPublisher(bus, FakePublisher("/ping"))
+    pong = intra_process.LocalPublisher(bus, FakePublisher("/pong"))
+    depth = [0, 0]  # (current, deepest) nesting of callbacks
+
+    def on_ping(data: bytes) -> None:
+        depth[0] += 1
+        depth[1] = max(depth)
+        value = float64_from_cdr(data)
+        seen.append(("ping", value))
+        if value < 500:
+            pong.publish(float64_cdr(value + 1))
+        depth[0] -= 1
+
+    def on_pong(data: bytes) -> None:
+        value = float64_from_cdr(data)
+        seen.append(("pong", value))
+        ping.publish(float64_cdr(value + 1))
+
+    bus.subscribe(None, "/ping", on_ping)
+    bus.subscribe(None, "/pong", on_pong)
+    ping.publish(float64_cdr(0.0))
+    bus.flush()
+    assert [v for _, v in seen] == [float(i) for i in range(501)]  # none lost, in order
+    assert [k for k, _ in seen[:4]] == ["ping", "pong", "ping", "pong"]
+    assert depth[1] == 1  # no callback ran inside another: a FIFO, not recursion
+    assert not bus.backlog
+
+
+def test_a_drain_stops_after_its_budget_and_says_so_then_resumes_where_it_stopped():
+    bus = IntraProcess()
+    woken: list[int] = []
+    bus.on_backlog.append(lambda: woken.append(1))
+    pub = intra_process.LocalPublisher(bus, FakePublisher("/loop"))
+    got: list[float] = []
+
+    def on_loop(data: bytes) -> None:  # an endless lockstep: each message makes the next
+        value = float64_from_cdr(data)
+        got.append(value)
+        pub.publish(float64_cdr(value + 1))
+
+    bus.subscribe(None, "/loop", on_loop)
+    pub.publish(float64_cdr(0.0))  # returns: the drain ran out of its budget
+    assert bus.backlog and woken == [1]
+    first = len(got)
+    assert first > 10
+    bus.resume()
+    assert len(got) > first and got == [float(i) for i in range(len(got))]
+
+
+def test_the_middleware_gets_a_message_only_when_a_subscriber_outside_the_bus_listens():
+    bus = IntraProcess()
+    lonely = FakePublisher("/a", outside=0)
+    heard = FakePublisher("/b", outside=1)
+    local = []
+    bus.subscribe(None, "/a", local.append)
+    a = intra_process.LocalPublisher(bus, lonely)
+    b = intra_process.LocalPublisher(bus, heard)
+    for i in range(3):
+        a.publish(float64_cdr(i))
+        b.publish(float64_cdr(i))
+    assert lonely.sent == [] and len(local) == 3
+    assert [float64_from_cdr(d) for d in heard.sent] == [0.0, 1.0, 2.0]
+    # the plant waits for its listeners by this count: the bus's and the middleware's
+    assert a.get_subscription_count() == 1 and b.get_subscription_count() == 1
+
+
+@pytest.fixture
+def bus_nodes(ros, namespace):
+    from rclpy.node import Node
+
+    made: list = []
+
+    def make(*args, **kwargs):
+        node = Node(*args, namespace=namespace, **kwargs)
+        made.append(node)
+        return node
+
+    yield make
+    for node in made:
+        node.destroy_node()
+
+
+def test_an_outside_subscriber_gets_every_sample_a_bus_publisher_sends(bus_nodes):
+    from rclpy.executors import SingleThreadedExecutor
+    from ros_helpers import spin_until
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from mm_msgs_py.qos import qos_for
+
+    topic = topics.MICRO_VOLTAGE_COMMAND
+    with intra_process.enabled():
+        sender = bus_nodes("bus_sender")
+        pub = intra_process.sample_publisher(sender, Float64, topic, qos_for(topic))
+        receiver = bus_nodes("bus_receiver")
+        inside: list[float] = []
+        sub = intra_process.sample_subscription(
+            receiver, Float64, topic, lambda d: inside.append(float64_from_cdr(d)), qos_for(topic)
+        )
+        # a topic that is not per-sample stays on the middleware
+        other = intra_process.sample_subscription(
+            receiver, JointState, "not_a_sample_topic", lambda d: None, qos_for(topic)
+        )
+    assert isinstance(pub, intra_process.LocalPublisher)
+    assert isinstance(sub, intra_process.LocalSubscription)
+    assert not isinstance(other, intra_process.LocalSubscription)
+    assert list(receiver.subscriptions) == [other]  # the bus subscription is no DDS reader
+    outsider = bus_nodes("outside_listener")  # made outside the bus: a DDS subscription
+    outside: list[float] = []
+    outsider.create_subscription(Float64, topic, lambda m: outside.append(m.data), qos_for(topic))
+    ex = SingleThreadedExecutor()
+    ex.add_node(outsider)
+    assert spin_until(ex, lambda: pub.get_subscription_count() == 2, 15.0)
+    for i in range(50):
+        pub.publish(float64_cdr(float(i)))
+    assert spin_until(ex, lambda: len(outside) >= 50, 10.0)
+    assert inside == outside == [float(i) for i in range(50)]
+    ex.remove_node(outsider)
+    ex.shutdown()
+
+
+def test_a_sim_time_node_on_the_bus_follows_the_bus_clock_without_its_own_subscription(
+    bus_nodes,
+):
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from mm_msgs_py.qos import publisher_qos_for
+
+    with intra_process.enabled() as bus:
+        plant = bus_nodes("bus_clock_source")
+        clock_pub = intra_process.sample_publisher(
+            plant, Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK)
+        )
+        follower = bus_nodes(
+            "bus_clock_follower", parameter_overrides=[Parameter("use_sim_time", value=True)]
+        )
+    assert any(s.topic_name == topics.CLOCK for s in follower.subscriptions)
+    assert bus.follow_clock(follower)
+    assert not any(s.topic_name == topics.CLOCK for s in follower.subscriptions)
+    assert not bus.follow_clock(plant)  # not on sim time: nothing to do
+    for ns in (1_000_000, 2_500_000_000, 7_000_000_123):
+        clock_pub.publish(clock_cdr(ns))
+        assert follower.get_clock().now().nanoseconds == ns
+
+
+def test_a_lockstep_graph_on_the_bus_gives_the_physics_it_gives_over_the_middleware(
+    ros, namespace
+):
+    from mm_control.runs.graph import run_graph
+    from mm_control.runs.scenarios import chapter5_move
+
+    scenario = chapter5_move(0.8, hold=0.2)
+    on_bus = run_graph(scenario, namespace=namespace + "_bus", intra_process=True)
+    over_dds = run_graph(scenario, namespace=namespace + "_dds", intra_process=False)
+    assert len(on_bus.t) == len(over_dds.t) >= 990  # (1 kHz for 1 s)
+    # the same samples answered with the same commands, in the same order: the same run
+    for signal in ("t", "phi", "a", "voltages", "currents", "m_hat"):
+        np.testing.assert_array_equal(getattr(on_bus, signal), getattr(over_dds, signal))
