@@ -12,14 +12,16 @@ between nodes of the same process: ~20 us a publication and ~45 us of executor w
 
 - ``sample_publisher`` makes the node's rclpy publisher as always (the topic, its type and QoS
   are in the ROS graph as when the node runs alone) and wraps it: ``publish(data)`` writes the
-  bytes to the middleware only when a subscriber outside this process's bus listens (a
-  ``ros2 topic echo``, a recorder in another process; looked at every ``LISTENER_CHECK`` s),
-  then hands them to every bus subscription of the topic.
+  bytes to the middleware only when a reader other than the bus subscriptions' own is
+  matched (a ``ros2 topic echo``, a recorder in another process; looked at every
+  ``LISTENER_CHECK`` s), then hands them to every bus subscription of the topic.
 - ``sample_subscription`` on such a topic is a bus subscription: its callback gets the bytes
-  a publisher of this process sent. It is not a DDS reader: ``ros2 topic info`` does not list
-  it, and a publisher of the topic in another process is not heard by it (in ``mm_stack`` the
-  plant and both controllers are in the process; ``--no-intra-process`` puts everything back
-  on the middleware).
+  a publisher of this process sent. It keeps its rclpy subscription too (the node's reader
+  in the ROS graph, as when it runs alone: ``ros2 topic info -v`` lists it), which takes
+  what a publisher in another process sends; it receives nothing from this process's
+  publishers, which write to the middleware only for the other readers. While this process
+  has a publisher of the topic, what that reader takes is dropped (a duplicate of a bus
+  delivery, or a second source of a topic the process makes itself).
 
 Order. Deliveries go through one FIFO, drained by the outermost ``publish`` (a callback that
 publishes only queues): no recursion, every message in publication order, none dropped, the
@@ -52,13 +54,20 @@ Reader = Callable[[bytes], None]
 
 
 class LocalSubscription:
-    """A bus subscription (``topic_name`` resolved; ``destroy()`` ends it)."""
+    """A bus subscription (``topic_name`` resolved; ``dds``: its rclpy subscription, the
+    node's reader in the ROS graph; ``destroy()`` ends both)."""
 
-    def __init__(self, bus: IntraProcess, node: Any, topic_name: str, callback: Reader) -> None:
+    def __init__(
+        self, bus: IntraProcess, node: Any, topic_name: str, callback: Reader, dds: Any = None
+    ) -> None:
         self.bus, self.node, self.topic_name, self.callback = bus, node, topic_name, callback
+        self.dds = dds
 
     def destroy(self) -> None:
         self.bus.unsubscribe(self)
+        if self.dds is not None:
+            self.node.destroy_subscription(self.dds)
+            self.dds = None
 
 
 class LocalPublisher:
@@ -74,6 +83,7 @@ class LocalPublisher:
         self.topic_name: str = publisher.topic_name
         self._readers = bus.readers(self.topic_name)  # (the bus's own list: kept up to date)
         self._dds_count = publisher.get_subscription_count
+        bus.publishers[self.topic_name] = bus.publishers.get(self.topic_name, 0) + 1
         self._listened = False  # a subscriber outside the bus was matched at the last look
         self._next_look = 0.0
 
@@ -84,18 +94,16 @@ class LocalPublisher:
         now = time.monotonic()
         if now >= self._next_look:
             self._next_look = now + LISTENER_CHECK
-            self._listened = self._dds_count() > 0
+            self._listened = self._dds_count() > self.bus.readers_in_graph(self.topic_name)
         if self._listened:
             self.publisher.publish(data)
         if self._readers:
             self.bus.post(self._readers, data)
 
     def get_subscription_count(self) -> int:
+        """The matched readers, the bus subscriptions' own among them (as without a bus)."""
         self._next_look = 0.0  # (someone asks: a publish now looks again)
-        return self._dds_count() + len(self._readers)
-
-    def destroy(self) -> None:
-        self.publisher.destroy()
+        return self._dds_count()
 
 
 class IntraProcess:
@@ -108,26 +116,45 @@ class IntraProcess:
         self._draining = False
         self.on_backlog: list[Callable[[], None]] = []
         self.delivered = 0
+        self.publishers: dict[str, int] = {}  # LocalPublishers by topic
+        self._in_graph: dict[str, int] = {}  # the bus subscriptions' rclpy readers by topic
         self._sim_clocks: list[Any] = []  # the clocks of the nodes on sim time (follow_clock)
 
     # --- topology ------------------------------------------------------------------------
     def readers(self, topic_name: str) -> list[Reader]:
         return self._readers.setdefault(topic_name, [])
 
-    def subscribe(self, node: Any, topic_name: str, callback: Reader) -> LocalSubscription:
-        sub = LocalSubscription(self, node, topic_name, callback)
+    def subscribe(
+        self, node: Any, topic_name: str, callback: Reader, dds: Any = None
+    ) -> LocalSubscription:
+        sub = LocalSubscription(self, node, topic_name, callback, dds)
         self._subscriptions.append(sub)
         self.readers(topic_name).append(callback)
+        if dds is not None:
+            self._in_graph[topic_name] = self._in_graph.get(topic_name, 0) + 1
         return sub
 
     def unsubscribe(self, sub: LocalSubscription) -> None:
         if sub in self._subscriptions:
             self._subscriptions.remove(sub)
             self._readers[sub.topic_name].remove(sub.callback)
+            if sub.dds is not None:
+                self._in_graph[sub.topic_name] -= 1
 
-    def subscriptions_of(self, node: Any) -> list[LocalSubscription]:
-        """The node's bus subscriptions (``node.subscriptions`` lists only its DDS ones)."""
-        return [s for s in self._subscriptions if s.node is node]
+    def readers_in_graph(self, topic_name: str) -> int:
+        """How many of the topic's matched readers are this bus's subscriptions' own."""
+        return self._in_graph.get(topic_name, 0)
+
+    def from_elsewhere(self, topic_name: str, callback: Reader) -> Reader:
+        """``callback`` for a bus subscription's rclpy reader: it runs only while this process
+        has no publisher of the topic (else what the reader takes came over the bus too)."""
+        publishers = self.publishers
+
+        def take(data: bytes) -> None:
+            if not publishers.get(topic_name):
+                callback(data)
+
+        return take
 
     # --- delivery ------------------------------------------------------------------------
     @property
@@ -170,35 +197,47 @@ class IntraProcess:
     def follow_clock(self, node: Any) -> bool:
         """A node on sim time: its clock follows the ``/clock`` of this bus instead of rclpy's
         own ``/clock`` subscription (an executor delivery and a message object per sample and
-        node). False (nothing changed) if the node is not on sim time, or this rclpy's
-        TimeSource is not what it was written against."""
+        node). False (nothing changed) if the node is not on sim time, follows already (its
+        reader is raw), or this rclpy's TimeSource is not what it was written against."""
         source = getattr(node, "_time_source", None)
         dds = getattr(source, "_clock_sub", None)
         clocks = getattr(source, "_associated_clocks", None)
-        if dds is None or not isinstance(clocks, set) or isinstance(dds, LocalSubscription):
+        if dds is None or getattr(dds, "raw", True) or not isinstance(clocks, set):
             return False
+        from rosgraph_msgs.msg import Clock
+
+        name = node.resolve_topic_name(topics.CLOCK)
         node.destroy_subscription(dds)
-        # TimeSource sees a subscription still there: it makes no other while sim time is on
-        # (if use_sim_time is turned off and on at run time, it makes its own again)
-        source._clock_sub = LocalSubscription(self, node, topics.CLOCK, _noop)  # (a marker)
+        # In its place a raw reader (the node's /clock subscription in the ROS graph) that
+        # takes a /clock from another process only; TimeSource sees it as its own (if
+        # use_sim_time is turned off at run time, it destroys it as it would its own).
+        entry = (source, clocks)
+        source._clock_sub = node.create_subscription(
+            Clock,
+            topics.CLOCK,
+            self.from_elsewhere(name, lambda data: self._set_clocks([entry], data)),
+            dds.qos_profile,
+            raw=True,
+        )
+        self._in_graph[name] = self._in_graph.get(name, 0) + 1
         if not self._sim_clocks:  # one decode for every node
-            self.subscribe(self, node.resolve_topic_name(topics.CLOCK), self._on_clock)
-        self._sim_clocks.append((source, clocks))
+            self.subscribe(self, name, self._on_clock)
+        self._sim_clocks.append(entry)
         return True
 
     def _on_clock(self, data: bytes) -> None:
+        self._set_clocks(self._sim_clocks, data)
+
+    @staticmethod
+    def _set_clocks(sources: list[Any], data: bytes) -> None:
         from rclpy.clock import ClockType
         from rclpy.time import Time
 
         now = Time(nanoseconds=clock_from_cdr(data), clock_type=ClockType.ROS_TIME)
-        for source, clocks in self._sim_clocks:
+        for source, clocks in sources:
             source._last_time_set = now  # (what a clock attached later starts from)
             for clock in clocks:
                 clock.set_ros_time_override(now)
-
-
-def _noop(data: bytes) -> None:
-    return None
 
 
 _ACTIVE: list[IntraProcess] = []  # the bus nodes made now join (``enabled``)
@@ -253,7 +292,9 @@ def sample_subscription(
     name = node.resolve_topic_name(topic)
     if bus is None or not _is_sample_topic(node, name):
         return node.create_subscription(msg_type, topic, callback, qos, raw=True, **kwargs)
-    return bus.subscribe(node, name, callback)
+    reader = bus.from_elsewhere(name, callback)
+    dds = node.create_subscription(msg_type, topic, reader, qos, raw=True, **kwargs)
+    return bus.subscribe(node, name, callback, dds)
 
 
 def end_subscription(node: Any, subscription: Any) -> None:
@@ -265,11 +306,10 @@ def end_subscription(node: Any, subscription: Any) -> None:
 
 
 def subscriptions_on(node: Any, topic: str) -> int:
-    """How many subscriptions the node has on ``topic`` (relative or absolute), bus ones too."""
+    """How many subscriptions the node has on ``topic`` (relative or absolute; a bus
+    subscription is one, by its rclpy reader)."""
     name = node.resolve_topic_name(topic)
-    dds = sum(sub.topic_name == name for sub in node.subscriptions)
-    bus = bus_of(node)
-    return dds + (sum(s.topic_name == name for s in bus.subscriptions_of(node)) if bus else 0)
+    return sum(sub.topic_name == name for sub in node.subscriptions)
 
 
 __all__ = [

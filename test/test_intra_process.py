@@ -95,8 +95,6 @@ def test_the_middleware_gets_a_message_only_when_a_subscriber_outside_the_bus_li
         b.publish(float64_cdr(i))
     assert lonely.sent == [] and len(local) == 3
     assert [float64_from_cdr(d) for d in heard.sent] == [0.0, 1.0, 2.0]
-    # the plant waits for its listeners by this count: the bus's and the middleware's
-    assert a.get_subscription_count() == 1 and b.get_subscription_count() == 1
 
 
 @pytest.fixture
@@ -139,18 +137,54 @@ def test_an_outside_subscriber_gets_every_sample_a_bus_publisher_sends(bus_nodes
     assert isinstance(pub, intra_process.LocalPublisher)
     assert isinstance(sub, intra_process.LocalSubscription)
     assert not isinstance(other, intra_process.LocalSubscription)
-    assert list(receiver.subscriptions) == [other]  # the bus subscription is no DDS reader
+    # the bus subscription keeps its reader in the ROS graph, as when the node runs alone
+    assert {s.topic_name for s in receiver.subscriptions} == {
+        sub.topic_name,
+        other.topic_name,
+    }
     outsider = bus_nodes("outside_listener")  # made outside the bus: a DDS subscription
     outside: list[float] = []
     outsider.create_subscription(Float64, topic, lambda m: outside.append(m.data), qos_for(topic))
     ex = SingleThreadedExecutor()
     ex.add_node(outsider)
+    ex.add_node(receiver)  # (what its graph reader takes runs here)
+    # the bus subscription's own reader and the outsider
     assert spin_until(ex, lambda: pub.get_subscription_count() == 2, 15.0)
     for i in range(50):
         pub.publish(float64_cdr(float(i)))
     assert spin_until(ex, lambda: len(outside) >= 50, 10.0)
+    spin_until(ex, lambda: False, 0.3)  # (a duplicate over the middleware would land now)
+    # each message once inside (over the bus, not again from the middleware), all outside
     assert inside == outside == [float(i) for i in range(50)]
-    ex.remove_node(outsider)
+    for node in (outsider, receiver):
+        ex.remove_node(node)
+    ex.shutdown()
+
+
+def test_a_bus_subscription_hears_another_process_when_this_one_has_no_publisher(bus_nodes):
+    from rclpy.executors import SingleThreadedExecutor
+    from ros_helpers import spin_until
+    from std_msgs.msg import Float64
+
+    from mm_msgs_py.qos import qos_for
+
+    topic = topics.MASS_ESTIMATE
+    with intra_process.enabled():
+        listener = bus_nodes("bus_listener")
+        heard: list[float] = []
+        intra_process.sample_subscription(
+            listener, Float64, topic, lambda d: heard.append(float64_from_cdr(d)), qos_for(topic)
+        )
+    elsewhere = bus_nodes("plain_publisher")  # not on the bus: stands for another process
+    pub = elsewhere.create_publisher(Float64, topic, qos_for(topic))
+    ex = SingleThreadedExecutor()
+    ex.add_node(listener)
+    assert spin_until(ex, lambda: pub.get_subscription_count() == 1, 15.0)
+    for i in range(20):  # (one at a time: the topic's queue keeps the last few)
+        pub.publish(Float64(data=float(i)))
+        assert spin_until(ex, lambda i=i: len(heard) > i, 10.0)
+    assert heard == [float(i) for i in range(20)]
+    ex.remove_node(listener)
     ex.shutdown()
 
 
@@ -170,9 +204,15 @@ def test_a_sim_time_node_on_the_bus_follows_the_bus_clock_without_its_own_subscr
         follower = bus_nodes(
             "bus_clock_follower", parameter_overrides=[Parameter("use_sim_time", value=True)]
         )
-    assert any(s.topic_name == topics.CLOCK for s in follower.subscriptions)
+
+    def clock_readers():
+        return [s for s in follower.subscriptions if s.topic_name == topics.CLOCK]
+
+    assert len(clock_readers()) == 1 and not clock_readers()[0].raw  # rclpy's TimeSource's
     assert bus.follow_clock(follower)
-    assert not any(s.topic_name == topics.CLOCK for s in follower.subscriptions)
+    # in its place a raw reader (for a /clock from elsewhere); the bus sets the clock
+    assert len(clock_readers()) == 1 and clock_readers()[0].raw
+    assert not bus.follow_clock(follower)  # (once)
     assert not bus.follow_clock(plant)  # not on sim time: nothing to do
     for ns in (1_000_000, 2_500_000_000, 7_000_000_123):
         clock_pub.publish(clock_cdr(ns))

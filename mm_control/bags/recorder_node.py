@@ -344,8 +344,10 @@ class RecorderNode(Node):
         batch, self._pending = self._pending, []
         received = self.received
         for topic, sub in self._recorded_subs.items():
-            if isinstance(sub, LocalSubscription):  # (its callback queued them already)
-                continue
+            if isinstance(sub, LocalSubscription):  # on the bus: its callback queued them,
+                if sub.bus.publishers.get(topic):  # unless no publisher is in the process
+                    continue
+                sub = sub.dds
             take = sub.handle.take_message
             msg_type = sub.msg_type
             with sub.handle:
