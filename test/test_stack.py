@@ -3,6 +3,7 @@ process, with their own names, parameters and topics, exactly as when run alone.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -120,3 +121,41 @@ def test_in_real_time_the_stack_shows_its_nodes_by_name_and_stops_on_sigint(name
         ex.remove_node(watcher)
         watcher.destroy_node()
         ex.shutdown()
+
+
+def test_in_real_time_the_stack_records_every_sample_it_publishes_in_order(namespace, tmp_path):
+    """The recorder on the stack's intra-process bus writes each message as it comes (wall
+    clock log times): every published sample is in the bag, per topic in order."""
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "bag"
+    proc = stack(namespace, "--record", str(bag), ros=("-p", "mode:=realtime"))
+    watcher = Node("stack_rt_watcher", namespace=namespace)
+    seen: list[int] = []
+    watcher.create_subscription(
+        JointState, topics.MOTOR_FEEDBACK, lambda m: seen.append(1), qos_for(topics.MOTOR_FEEDBACK)
+    )
+    ex = SingleThreadedExecutor()
+    ex.add_node(watcher)
+    try:
+        assert spin_until(ex, lambda: len(seen) > 1500, 60.0), "feedback at the plant's rate"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        ex.remove_node(watcher)
+        watcher.destroy_node()
+        ex.shutdown()
+    assert proc.returncode == 0, err[-3000:]
+    counts = published(err)
+    ns = namespace.rstrip("/")
+    per_sample = [topics.MOTOR_FEEDBACK, topics.GROUND_TRUTH, topics.MICRO_VOLTAGE_COMMAND]
+    with AnyReader([bag]) as reader:
+        for topic in per_sample:
+            name = f"{ns}/{topic}"
+            conns = [c for c in reader.connections if c.topic == name]
+            log_times = [t for _, t, _ in reader.messages(connections=conns)]
+            assert len(log_times) == counts[name] > 1500, name  # none lost
+            assert all(b >= a for a, b in itertools.pairwise(log_times)), name

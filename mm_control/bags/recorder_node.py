@@ -301,11 +301,28 @@ class RecorderNode(Node):
         (EventsExecutor), calls this.
 
         Message-only (no MessageInfo: rclpy's EventsExecutor fails on raw subscriptions with
-        a MessageInfo callback), so the reception time is the time of the call.
+        a MessageInfo callback), so the reception time is the time of the call. On the wall
+        clock (no sim time) the message is written at once: a poll of a 10 ms batch of a
+        1 kHz graph took 0.5-2.7 ms in one go, late enough to delay the plant's next tick in
+        ``mm_stack``; a few us a message, spread over the period, do not.
         """
-        if topic is not None:
-            self.received[topic] += 1
-        self._pending.append((time.time_ns(), topic, data))
+        if topic is None:
+            self._pending.append((time.time_ns(), topic, data))
+            return
+        self.received[topic] += 1
+        if self._use_sim_time or self._closed:
+            self._pending.append((time.time_ns(), topic, data))
+            return
+        now = time.time_ns()
+        previous = self._last_reception.get(topic, 0)
+        if now < previous:  # (per topic, log times never decrease)
+            now = previous
+        else:
+            self._last_reception[topic] = now
+        if not self.bag.has_topic(topic):
+            offered = self._discovered_qos(topic) or self._offered.get(topic, [])
+            self.bag.add_topic(topic, self._types[topic], offered)
+        self.bag.write(topic, now, data)
 
     def _discover(self) -> None:
         """Subscribe newly seen matching topics; cache the QoS offered on topics not in the bag."""
