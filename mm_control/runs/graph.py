@@ -290,6 +290,10 @@ class LockstepGraph:
                 node.pump()
 
     def shutdown(self) -> None:
+        # (a runner of its own, mm_arm run: the last sample's messages; only at the end, a
+        # flush mid-run would run the lockstep on to the end without a budget)
+        if self.bus is not None and self.plant.finished:
+            self.bus.flush()
         for node in self.nodes:
             if node not in self._pumped:
                 self.executor.remove_node(node)
