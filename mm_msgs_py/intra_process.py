@@ -258,11 +258,6 @@ def active_bus() -> IntraProcess | None:
     return _ACTIVE[-1] if _ACTIVE else None
 
 
-def bus_of(node: Any) -> IntraProcess | None:
-    """The bus the node joined when it was made (None: plain rclpy)."""
-    return getattr(node, "_mm_intra_process", None)
-
-
 def _join(node: Any) -> IntraProcess | None:
     if not hasattr(node, "_mm_intra_process"):
         node._mm_intra_process = active_bus()
@@ -318,7 +313,6 @@ __all__ = [
     "LocalPublisher",
     "LocalSubscription",
     "active_bus",
-    "bus_of",
     "enabled",
     "end_subscription",
     "sample_publisher",

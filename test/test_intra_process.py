@@ -58,7 +58,7 @@ def test_messages_a_callback_publishes_are_delivered_after_the_current_one_in_or
     assert [v for _, v in seen] == [float(i) for i in range(501)]  # none lost, in order
     assert [k for k, _ in seen[:4]] == ["ping", "pong", "ping", "pong"]
     assert depth[1] == 1  # no callback ran inside another: a FIFO, not recursion
-    assert not bus.backlog
+    assert not bus.backlog and bus.delivered == 501
 
 
 def test_a_drain_stops_after_its_budget_and_says_so_then_resumes_where_it_stopped():

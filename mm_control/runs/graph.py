@@ -4,7 +4,8 @@
     result = graph.run()          # a ClosedLoopResult, as the ROS-free closed loop gives
 
 Every node is the real one (``PlantNode``, ``PlannerNode``, ``TrackingNode``,
-``BalancingNode``) talking over real topics; the controllers take their parameters from a
+``BalancingNode``) talking over real topics (the per-sample ones between the nodes over the
+intra-process bus, ``mm_msgs_py.intra_process``, unless ``intra_process=False``); the controllers take their parameters from a
 real parameter file. The scenario's timed events go in as a user would send them: goals are
 published on ``goal`` (header.stamp = the event time, sent ``GOAL_LEAD`` s of plant time ahead
 so the plan is in place when it starts) and payload changes are ``payload_mass`` parameter
@@ -259,10 +260,7 @@ class LockstepGraph:
         """One executor step (or, when the bus cut a drain short, the drain's next part and
         an executor event if one is ready); then release a held-back sample once its plans
         are in place."""
-        if self.bus is not None and self.bus.backlog:
-            self.bus.resume()
-            self.executor.spin_once(timeout_sec=0.0)
-        else:
+        if not self._resumed_bus():
             self.executor.spin_once(timeout_sec=timeout)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
@@ -272,15 +270,20 @@ class LockstepGraph:
         """Events until the plant holds a sample back or finishes, or PUMP_PERIOD passes,
         without returning to Python between them (spin_until_future_complete): cheaper than
         a spin_once per event, and the same events in the same order."""
-        if self.bus is not None and self.bus.backlog:
-            self.bus.resume()
-            self.executor.spin_once(timeout_sec=0.0)
-        else:
+        if not self._resumed_bus():
             self._wake = Future()  # (one a call: each call adds a done-callback to it)
             self.executor.spin_until_future_complete(self._wake, timeout_sec=PUMP_PERIOD)
         if self.plant.gated and self._plans_settled():
             self.plant.release_sample()
         self._pump()
+
+    def _resumed_bus(self) -> bool:
+        """If the bus cut a drain short: its next part, then a ready executor event if any."""
+        if self.bus is None or not self.bus.backlog:
+            return False
+        self.bus.resume()
+        self.executor.spin_once(timeout_sec=0.0)
+        return True
 
     def _pump(self) -> None:
         now = time.monotonic()
