@@ -5,12 +5,12 @@
 
 Every node is the real one (``PlantNode``, ``PlannerNode``, ``TrackingNode``,
 ``BalancingNode``) talking over real topics (the per-sample ones between the nodes over the
-intra-process bus, ``mm_msgs_py.intra_process``, unless ``intra_process=False``); the controllers take their parameters from a
-real parameter file. The scenario's timed events go in as a user would send them: goals are
-published on ``goal`` (header.stamp = the event time, sent ``GOAL_LEAD`` s of plant time ahead
-so the plan is in place when it starts) and payload changes are ``payload_mass`` parameter
-sets on the plant. The run is recorded in-process from the plant's per-sample hook (ground
-truth) and the tracking node's state, paired by stamp.
+intra-process bus, ``mm_msgs_py.intra_process``, unless ``intra_process=False``); the
+controllers take their parameters from a real parameter file. The scenario's timed events go
+in as a user would send them: goals are published on ``goal`` (header.stamp = the event time,
+sent ``GOAL_LEAD`` s of plant time ahead so the plan is in place when it starts) and payload
+changes are ``payload_mass`` parameter sets on the plant. The run is recorded in-process from
+the plant's per-sample hook (ground truth) and the tracking node's state, paired by stamp.
 """
 
 from __future__ import annotations
