@@ -237,10 +237,10 @@ def drive_multi(procs: list[bringup.NodeProcess], seconds: float) -> dict[str, A
     feedback subscription) until then; send the goal after the planner's first (hold) plan;
     wait for the plant to reach its duration and exit. The plant's last timing status."""
     import rclpy
+    from bench_realtime import goal_channel
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory
 
     from mm_control.runs.realtime import _wait_until_heard
     from mm_msgs_py import topics
@@ -251,14 +251,7 @@ def drive_multi(procs: list[bringup.NodeProcess], seconds: float) -> dict[str, A
     plant = next(p for p in procs if p.name == bringup.PLANT)
     timing: dict[str, str] = {}
     try:
-        goals = node.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
-        plans: list[int] = []
-        node.create_subscription(
-            JointTrajectory,
-            topics.TRAJECTORY,
-            lambda _m: plans.append(1),
-            qos_for(topics.TRAJECTORY),
-        )
+        goals, plans = goal_channel(node)
 
         def on_diagnostics(msg: Any) -> None:
             for status in msg.status:

@@ -271,6 +271,22 @@ def start_graph(period: float, bag: Path, out: Path, stack: bool) -> list[bringu
     return procs
 
 
+def goal_channel(node: Any) -> tuple[Any, list[int]]:
+    """A ``goal`` publisher on ``node`` and the list a ``trajectory`` subscription appends
+    to, one entry per plan (a driver sends a goal, then waits for its plan)."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from mm_msgs_py import topics
+    from mm_msgs_py.qos import qos_for
+
+    goals = node.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
+    plans: list[int] = []
+    node.create_subscription(
+        JointTrajectory, topics.TRAJECTORY, lambda _m: plans.append(1), qos_for(topics.TRAJECTORY)
+    )
+    return goals, plans
+
+
 def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> dict[str, Any]:
     """Wait for the graph, run the moves and payload changes; CPU per period of each process."""
     import rclpy
@@ -278,24 +294,14 @@ def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> di
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.signals import SignalHandlerOptions
-    from trajectory_msgs.msg import JointTrajectory
 
     from mm_control.runs.realtime import _wait_until_heard
-    from mm_msgs_py import topics
     from mm_msgs_py.messages import GoalPoint, goal_msg
-    from mm_msgs_py.qos import qos_for
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node("mm_bench_driver")
-        goals = node.create_publisher(JointTrajectory, topics.GOAL, qos_for(topics.GOAL))
-        plans: list[int] = []
-        node.create_subscription(
-            JointTrajectory,
-            topics.TRAJECTORY,
-            lambda _m: plans.append(1),
-            qos_for(topics.TRAJECTORY),
-        )
+        goals, plans = goal_channel(node)
         took = bringup.wait_until_connected(node, procs, record=True, timeout=90.0)
         clients = {n: AsyncParameterClient(node, n) for n in (bringup.PLANNER, bringup.PLANT)}
         deadline = time.monotonic() + 30.0

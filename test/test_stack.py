@@ -115,12 +115,17 @@ def test_in_real_time_the_stack_shows_its_nodes_by_name_and_stops_on_sigint(name
         assert proc.returncode == 0, err[-3000:]
         assert published(err)[f"{namespace.rstrip('/')}/{topics.GROUND_TRUTH}"] > 500
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        ex.remove_node(watcher)
-        watcher.destroy_node()
-        ex.shutdown()
+        end_watch(proc, ex, watcher)
+
+
+def end_watch(proc: subprocess.Popen, ex: SingleThreadedExecutor, watcher: Node) -> None:
+    """Kill the stack if it still runs; take the watcher off its executor and destroy both."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    ex.remove_node(watcher)
+    watcher.destroy_node()
+    ex.shutdown()
 
 
 def test_in_real_time_the_stack_records_every_sample_it_publishes_in_order(namespace, tmp_path):
@@ -142,12 +147,7 @@ def test_in_real_time_the_stack_records_every_sample_it_publishes_in_order(names
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        ex.remove_node(watcher)
-        watcher.destroy_node()
-        ex.shutdown()
+        end_watch(proc, ex, watcher)
     assert proc.returncode == 0, err[-3000:]
     counts = published(err)
     ns = namespace.rstrip("/")
