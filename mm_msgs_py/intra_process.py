@@ -73,8 +73,8 @@ class LocalSubscription:
 class LocalPublisher:
     """An rclpy publisher whose bytes also go to the bus subscriptions of its topic.
 
-    ``get_subscription_count()`` counts both, as the node's peers see it (the plant waits for
-    its listeners with it).
+    ``get_subscription_count()`` is the matched readers, the bus subscriptions' own rclpy
+    readers among them, as without a bus (the plant waits for its listeners with it).
     """
 
     def __init__(self, bus: IntraProcess, publisher: Any) -> None:
