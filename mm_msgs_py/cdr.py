@@ -21,6 +21,7 @@ from collections.abc import Sequence
 CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian, no options
 _NS = 1_000_000_000
 _FLOAT64 = struct.Struct("<4sd")  # std_msgs/Float64: the header, then the double at 0
+_U32 = struct.Struct("<I")
 _TIME = struct.Struct("<4siI")  # builtin_interfaces/Time (rosgraph_msgs/Clock): sec, nanosec
 
 
@@ -111,6 +112,19 @@ class JointStateCdr:
             CDR_LE, sec, nanosec, c0, *v[:n0], c1, *v[n0 : n0 + n1], c2, *v[n0 + n1 :]
         )
 
+    def decode(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
+        """(stamp_ns, values) of bytes in exactly this encoder's layout (its names, lengths,
+        frame id), in one unpack; None for any other bytes (a general decoder reads those)."""
+        if len(data) != self.nbytes:
+            return None
+        head, sec, nanosec, c0, *rest = self._struct.unpack(data)
+        n0, n1, _ = self.lengths
+        c0_, c1_, c2_ = self._constants
+        if head != CDR_LE or c0 != c0_ or rest[n0] != c1_ or rest[n0 + n1 + 1] != c2_:
+            return None
+        values = (*rest[:n0], *rest[n0 + 1 : n0 + n1 + 1], *rest[n0 + n1 + 2 :])
+        return sec * _NS + nanosec, values
+
     def decode_values(self, data: bytes) -> tuple[float, ...]:
         """The values of bytes this encoder's layout made (position, velocity, effort)."""
         if len(data) != self.nbytes or data[:4] != CDR_LE:
@@ -119,6 +133,37 @@ class JointStateCdr:
         for start, n in zip(self._starts, self.lengths, strict=True):
             out += struct.unpack_from(f"<{n}d", data, start)
         return out
+
+
+def diagnostic_array_cdr(
+    stamp_ns: int, statuses: Sequence[tuple[int, str, str, str, Sequence[tuple[str, str]]]]
+) -> bytes:
+    """The CDR bytes of a ``diagnostic_msgs/DiagnosticArray`` (empty frame id) at ``stamp_ns``
+    [ns] holding ``statuses``: (level, name, message, hardware_id, [(key, value), ...]) each.
+
+    What rclpy's serialization of the message objects gives, byte for byte, at a fraction of
+    the cost: a plant's 10 Hz diagnostics (some 50 key-values) took ~0.5 ms as objects."""
+    sec, nanosec = divmod(stamp_ns, _NS)
+    out = bytearray(_TIME.pack(CDR_LE, sec, nanosec))
+    put = _put_string
+    put(out, "")
+    out += b"\x00" * _pad(len(out), 4) + _U32.pack(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        out.append(level)  # (an octet: no alignment)
+        put(out, name)
+        put(out, message)
+        put(out, hardware_id)
+        out += b"\x00" * _pad(len(out), 4) + _U32.pack(len(values))
+        for key, value in values:
+            put(out, key)
+            put(out, value)
+    return bytes(out)
+
+
+def _put_string(out: bytearray, text: str) -> None:
+    """Append a CDR string (aligned length with its NUL, the UTF-8 bytes, the NUL)."""
+    data = text.encode()
+    out += b"\x00" * _pad(len(out), 4) + _U32.pack(len(data) + 1) + data + b"\x00"
 
 
 def float64_cdr(value: float) -> bytes:

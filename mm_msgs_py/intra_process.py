@@ -230,17 +230,27 @@ class IntraProcess:
 
     @staticmethod
     def _set_clocks(sources: list[Any], data: bytes) -> None:
-        from rclpy.clock import ClockType
-        from rclpy.time import Time
+        """What TimeSource does with a /clock message, once a sample for every node: the time
+        as an rclpy Time, each clock's override set from its handle (``set_ros_time_override``
+        without its type check; the imports done once: this runs every period)."""
+        if not _ROS_TIME:
+            from rclpy.clock import ClockType
+            from rclpy.time import Time
 
-        now = Time(nanoseconds=clock_from_cdr(data), clock_type=ClockType.ROS_TIME)
+            _ROS_TIME.extend((Time, ClockType.ROS_TIME))
+        time_class, ros_time = _ROS_TIME
+        now = time_class(nanoseconds=clock_from_cdr(data), clock_type=ros_time)
+        point = now._time_handle
         for source, clocks in sources:
             source._last_time_set = now  # (what a clock attached later starts from)
             for clock in clocks:
-                clock.set_ros_time_override(now)
+                handle = clock.handle
+                with handle:
+                    handle.set_ros_time_override(point)
 
 
 _ACTIVE: list[IntraProcess] = []  # the bus nodes made now join (``enabled``)
+_ROS_TIME: list[Any] = []  # (rclpy.time.Time, ClockType.ROS_TIME), imported at first use
 
 
 @contextlib.contextmanager

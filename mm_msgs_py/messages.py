@@ -25,13 +25,15 @@ The ROS message packages are imported lazily, so the dataclasses work without RO
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from mm_msgs_py.cdr import JointStateCdr, aligned
+from mm_msgs_py.cdr import JointStateCdr, aligned, diagnostic_array_cdr
 from mm_msgs_py.topics import LINK_JOINT, MACRO_MOTOR, MICRO_MOTOR, NUT_JOINT
 
 FEEDBACK_NAMES = (MICRO_MOTOR, MACRO_MOTOR)
+HARDWARE_ID = "mm_arm"  # the hardware_id of every DiagnosticStatus the nodes publish
 GROUND_TRUTH_NAMES = (
     LINK_JOINT,
     NUT_JOINT,
@@ -79,10 +81,28 @@ def diagnostic_status(
         level=bytes([level]),
         name=name,
         message=message,
-        hardware_id="mm_arm",
-        values=[
-            KeyValue(key=k, value=format(v, float_format) if isinstance(v, float) else str(v))
-            for k, v in values.items()
+        hardware_id=HARDWARE_ID,
+        values=[KeyValue(key=k, value=v) for k, v in key_values(values, float_format)],
+    )
+
+
+def key_values(values: dict[str, Any], float_format: str = ".6g") -> list[tuple[str, str]]:
+    """``values`` as the (key, text) pairs of diagnostic KeyValues: floats in ``float_format``,
+    anything else as ``str``."""
+    return [
+        (k, format(v, float_format) if isinstance(v, float) else str(v)) for k, v in values.items()
+    ]
+
+
+def diagnostics_cdr(stamp_ns: int, reports: Sequence[Any], float_format: str = ".6g") -> bytes:
+    """The CDR bytes of the DiagnosticArray of ``reports`` (each with ``name``, ``level``,
+    ``message`` and ``values`` as ``diagnostic_status`` takes them) at ``stamp_ns``: the same
+    message, without building it as objects."""
+    return diagnostic_array_cdr(
+        stamp_ns,
+        [
+            (r.level, r.name, r.message, HARDWARE_ID, key_values(r.values, float_format))
+            for r in reports
         ],
     )
 
@@ -395,8 +415,24 @@ def feedback_stamp_from_cdr(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+_last_feedback: list[Any] = [None, None]  # (bytes, MotorFeedback) decoded last
+
+
 def motor_feedback_from_cdr(data: bytes) -> MotorFeedback:
-    """``MotorFeedback.from_msg`` for the raw CDR bytes of a ``motors/feedback`` sample."""
+    """``MotorFeedback.from_msg`` for the raw CDR bytes of a ``motors/feedback`` sample.
+
+    The plant's own layout (``FEEDBACK_CDR``) is read in one unpack; the same bytes object
+    again (every node of a process gets the one the intra-process bus delivers) is not read
+    again: the result is immutable, so it is shared."""
+    last = _last_feedback
+    if data is last[0]:
+        return last[1]
+    fast = FEEDBACK_CDR.decode(data)
+    if fast is not None:
+        stamp_ns, (p0, p1, v0, v1, e0, e1) = fast
+        fb = MotorFeedback(stamp_ns, round(p0), round(p1), v0, v1, e0, e1)
+        last[0], last[1] = data, fb
+        return fb
     try:
         stamp_ns, names, pos, vel, eff = joint_state_from_cdr(data)
     except (struct.error, IndexError, UnicodeDecodeError) as err:

@@ -133,7 +133,11 @@ class ProcessSpinner:
     its wait set, so a recorded message costs no executor event; it is spun without blocking
     every ``POLL_SLICE`` for their timers and services. The EventsExecutor would run a
     callback per message (~30 us of executor work each, 6 a period at 1 kHz: a fifth of the
-    1 ms period in ``mm_stack``). Every other node is on the cheapest executor.
+    1 ms period in ``mm_stack``). Every other node is on the cheapest executor, and so are
+    they when the process has an intra-process bus: their per-sample topics come by the bus
+    then, what is left on the middleware is a few messages a second, and turning a second
+    executor between slices of the first (a wait set built each turn, ~0.1-0.5 ms) made the
+    plant's 1 ms timer fire up to a period late in ``mm_stack``.
     """
 
     POLL_SLICE = 0.005  # s wall between turns of the polled nodes' executor
@@ -146,12 +150,17 @@ class ProcessSpinner:
 
         self.nodes = list(nodes)
         self.bus = bus
-        polled = [n for n in self.nodes if getattr(n, "polls_subscriptions", False)]
+        polled = [
+            n for n in self.nodes if getattr(n, "polls_subscriptions", False) and bus is None
+        ]
         others = [n for n in self.nodes if n not in polled]
         self.executor = cheapest_executor() if others else None
         self.polled = SingleThreadedExecutor() if polled else None
         for node in others:
             self.executor.add_node(node)
+            events = not isinstance(self.executor, SingleThreadedExecutor)  # EventsExecutor
+            if events and getattr(node, "polls_subscriptions", False):
+                node.messages_by_callback = True  # its polls need not take any more
         for node in polled:
             self.polled.add_node(node)
         self._finishing = [n for n in self.nodes if hasattr(n, "finished")]

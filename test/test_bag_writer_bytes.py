@@ -1,4 +1,5 @@
-"""BagWriter's fast message path writes the bag rosbags' own MCAP writer writes, byte for byte."""
+"""BagWriter's fast message and chunk paths write the bag rosbags' own MCAP writer writes, byte
+for byte."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def _write(path: Path, chunk_bytes: int) -> bytes:
 
 
 @pytest.mark.parametrize("chunk_bytes", [4096, 256 * 1024])
-def test_the_fast_message_record_gives_rosbags_bytes(tmp_path, monkeypatch, chunk_bytes):
+def test_the_fast_message_and_chunk_records_give_rosbags_bytes(tmp_path, monkeypatch, chunk_bytes):
     fast = _write(tmp_path / "fast" / "bag", chunk_bytes)  # (the name is in the metadata)
     make = writer_module._chunked_mcap_writer
 
@@ -46,7 +47,11 @@ def test_the_fast_message_record_gives_rosbags_bytes(tmp_path, monkeypatch, chun
             if self.chunk.bio.tell() >= limit:
                 self.close_chunk()
 
-        cls.write = write
+        def close_chunk(self):  # the same: rosbags' chunk and message index records
+            McapWriter.close_chunk(self)
+            self.bio.flush()
+
+        cls.write, cls.close_chunk = write, close_chunk
         return cls
 
     monkeypatch.setattr(writer_module, "_chunked_mcap_writer", rosbags_write)

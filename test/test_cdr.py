@@ -25,8 +25,10 @@ from mm_msgs_py.messages import (
     FEEDBACK_NAMES,
     GROUND_TRUTH_NAMES,
     GroundTruth,
+    MessageFormatError,
     MotorFeedback,
     joint_state_from_cdr,
+    motor_feedback_from_cdr,
 )
 from mm_msgs_py.node_runtime import LogThrottle, without_timer_info
 
@@ -72,6 +74,33 @@ def test_a_joint_state_encodes_to_what_rclpy_and_rosbags_read_back(names, n_pos,
     assert joint_state_from_cdr(data)[0] == stamp_ns
     encoder = JointStateCdr(names, n_pos, n_vel, n_eff)
     assert encoder.decode_values(data) == tuple(values)
+    assert encoder.decode(data) == (stamp_ns, tuple(values))
+
+
+def test_the_one_unpack_decoder_takes_only_its_own_layout():
+    encoder = JointStateCdr(FEEDBACK_NAMES, 2, 2, 2)
+    values = (5120.0, -77.0, 1.5, -2.25, 0.125, -3.0)
+    other_frame = JointStateCdr(FEEDBACK_NAMES, 2, 2, 2, frame_id="base").encode(7, values)
+    other_names = JointStateCdr(("micro_motor", "macro_motoR"), 2, 2, 2).encode(7, values)
+    swapped = JointStateCdr(FEEDBACK_NAMES, 2, 1, 3).encode(7, values)
+    for data in (other_frame, other_names, swapped, encoder.encode(7, values)[:-8]):
+        assert encoder.decode(data) is None  # (a general decoder reads those)
+    # the general feedback decoder still reads a frame id the plant does not write
+    assert motor_feedback_from_cdr(other_frame) == MotorFeedback(7, 5120, -77, *values[2:])
+    with pytest.raises(MessageFormatError):
+        motor_feedback_from_cdr(other_names)
+
+
+def test_the_same_feedback_bytes_are_decoded_once_and_equal_bytes_anew():
+    fb = MotorFeedback(1_000_000, 3, -4, 0.5, -0.25, 1.0, 2.0)
+    data = fb.to_cdr(fb.stamp_ns)
+    first = motor_feedback_from_cdr(data)
+    assert first == fb
+    assert motor_feedback_from_cdr(data) is first  # one bus delivery, several controllers
+    copy = bytes(bytearray(data))
+    assert copy is not data and motor_feedback_from_cdr(copy) == fb
+    changed = MotorFeedback(2_000_000, 3, -4, 0.5, -0.25, 1.0, 2.0)
+    assert motor_feedback_from_cdr(changed.to_cdr(changed.stamp_ns)) == changed
 
 
 def test_feedback_and_ground_truth_bytes_carry_exactly_their_messages():
@@ -132,3 +161,43 @@ def test_a_timer_callback_without_timer_info_has_an_empty_declared_signature():
     assert inspect.signature(callback).parameters == {}
     callback()
     assert fired == [1]
+
+
+def test_diagnostics_bytes_are_what_rclpy_serializes_for_the_same_reports():
+    from types import SimpleNamespace
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from mm_msgs_py.messages import diagnostic_status, diagnostics_cdr, ns_to_stamp
+
+    reports = [
+        SimpleNamespace(name="mm_plant: micro motor", level=0, message="ok", values={}),
+        SimpleNamespace(
+            name="mm_plant: timing",
+            level=1,
+            message="late commands: ünïcode",
+            values={"late_micro_commands": 3, "watchdog_active": False, "rtf": 1.0 / 3.0},
+        ),
+        SimpleNamespace(name="x", level=2, message="", values={"a": "b", "cc": 1e-300}),
+    ]
+    stamp_ns = 1_797_911_292_394_889_597
+    arr = DiagnosticArray()
+    ns_to_stamp(stamp_ns, arr.header.stamp)
+    arr.status = [diagnostic_status(r.name, r.level, r.message, r.values) for r in reports]
+    data, reference = (
+        diagnostics_cdr(stamp_ns, reports),
+        rclpy_serialization.serialize_message(arr),
+    )
+    # the same layout (rclpy leaves its padding bytes unset, so compare the lengths and what
+    # rclpy and rosbags read back, not the bytes)
+    assert len(data) == len(reference)
+    assert rclpy_serialization.deserialize_message(data, DiagnosticArray) == arr
+    bag = _typestore().deserialize_cdr(data, "diagnostic_msgs/msg/DiagnosticArray")
+    assert [s.message for s in bag.status] == [r.message for r in reports]
+    assert [(kv.key, kv.value) for kv in bag.status[1].values] == [
+        ("late_micro_commands", "3"),
+        ("watchdog_active", "False"),
+        ("rtf", "0.333333"),
+    ]
+    empty = rclpy_serialization.deserialize_message(diagnostics_cdr(0, []), DiagnosticArray)
+    assert empty == DiagnosticArray()

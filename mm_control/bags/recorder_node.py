@@ -18,10 +18,13 @@ outside the contract gets reliable / transient local only when all its publisher
 The subscriptions sit in a callback group the standard executors never wait on: a wall-clock
 timer (``poll_period``, 10 ms) takes everything waiting, so recording costs no executor
 wake-up per message (the one-executor lockstep run's wall time grows by ~25-35 %, not ~85 %);
-``mm_recorder`` and ``mm_stack`` run it on such an executor (``node_runtime.ProcessSpinner``).
-Each topic enters the bag with its first message, with the QoS profiles its publishers offer
-at that moment (``offered_qos_profiles``); a subscribed topic that never carried a message is
-added at close, with the profiles last discovered.
+``mm_recorder`` runs it on such an executor (``node_runtime.ProcessSpinner``; in ``mm_stack``
+the per-sample topics come by the intra-process bus instead, and the recorder shares the
+stack's executor). On the wall clock, each topic enters the bag as soon as its publishers are
+discovered (at start, then every ``discovery_period``), with the QoS profiles they offer
+(``offered_qos_profiles``), else with its first message; with sim time, with its first
+message (so the same run gives the same file). A subscribed topic that never carried a
+message is added at close, with the profiles last discovered.
 
 Log time = receive time on the node's clock: the DDS reception time (system clock), or with
 ``use_sim_time:=true`` the time of the last ``/clock`` received before the message (in
@@ -43,6 +46,7 @@ Parameters: ``output`` (bag directory, must not exist; default
 from __future__ import annotations
 
 import functools
+import operator
 import re
 import struct
 import sys
@@ -63,6 +67,7 @@ from mm_control.bags.writer import (
     DEFAULT_CHUNK_PERIOD,
     BagWriter,
     kilted_typestore,
+    msgdef_and_hash,
     qos_from_rclpy,
 )
 from mm_msgs_py import topics
@@ -104,8 +109,8 @@ def _received_ns(info: Any) -> int:
     return int(ns) if ns else time.time_ns()
 
 
-def _by_reception(item: tuple[int, Any, bytes]) -> int:
-    return item[0]
+_by_reception = operator.itemgetter(0)  # (log time, topic, data) -> log time
+_by_time_and_topic = operator.itemgetter(0, 1)  # -> (log time, topic): canonical order
 
 
 def _clock_ns(data: bytes, default: int) -> int:
@@ -129,6 +134,10 @@ class RecorderNode(Node):
     # Its subscriptions are taken in batches by its poll timer: a process runs it on an
     # executor that leaves them out of its wait set (node_runtime.ProcessSpinner).
     polls_subscriptions = True
+    # Set by a spinner whose executor runs every subscription's callback (the EventsExecutor,
+    # which ignores callback groups): each message comes by ``_on_callback`` then, and a poll
+    # only writes what those queued (the take attempts cost ~80 us a poll for nothing).
+    messages_by_callback = False
 
     def __init__(self, name: str = "mm_recorder", **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -205,6 +214,7 @@ class RecorderNode(Node):
             time_source = getattr(self, "_time_source", None)
             if time_source is not None:
                 time_source.detach_node()
+        self._discover()  # (the publishers already there: their topics go into the bag now)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._poll_timer = self.create_timer(poll_period, self._on_poll_timer, clock=wall)
         self._discovery_timer = self.create_timer(discovery, self._discover, clock=wall)
@@ -268,6 +278,7 @@ class RecorderNode(Node):
     def _subscribe(self, resolved: str, msgtype: str) -> None:
         try:
             kilted_typestore().get_msgdef(msgtype)
+            msgdef_and_hash(msgtype)  # now, not at the topic's first message (ms a type)
         except Exception:  # any lookup failure: the type is not known
             if msgtype not in self._unknown_types:
                 self._unknown_types.add(msgtype)
@@ -339,8 +350,10 @@ class RecorderNode(Node):
         for name in self._recorded_subs:
             if not self.bag.has_topic(name):
                 offered = self._discovered_qos(name)
-                if offered:
+                if offered and self._use_sim_time:  # (added in log-time order: the same file)
                     self._offered[name] = offered
+                elif offered:  # now, not at its first message (~1-4 ms: a late tick in a stack)
+                    self.bag.add_topic(name, self._types[name], offered)
 
     def _discovered_qos(self, resolved: str) -> list[Any]:
         return [qos_from_rclpy(i.qos_profile) for i in self.get_publishers_info_by_topic(resolved)]
@@ -360,7 +373,7 @@ class RecorderNode(Node):
             return 0
         batch, self._pending = self._pending, []
         received = self.received
-        for topic, sub in self._recorded_subs.items():
+        for topic, sub in () if self.messages_by_callback else self._recorded_subs.items():
             if isinstance(sub, LocalSubscription):  # on the bus: its callback queued them,
                 if sub.bus.publishers.get(topic):  # unless no publisher is in the process
                     continue
@@ -371,7 +384,11 @@ class RecorderNode(Node):
                 while (taken := take(msg_type, True)) is not None:
                     batch.append((_received_ns(taken[1]), topic, taken[0]))
                     received[topic] += 1
-        if self._clock_sub is not None and not isinstance(self._clock_sub, LocalSubscription):
+        if (
+            self._clock_sub is not None
+            and not self.messages_by_callback
+            and not isinstance(self._clock_sub, LocalSubscription)
+        ):
             with self._clock_sub.handle:
                 while (taken := self._clock_sub.handle.take_message(ClockMsg, True)) is not None:
                     batch.append((_received_ns(taken[1]), None, taken[0]))
@@ -406,18 +423,22 @@ class RecorderNode(Node):
         own order (a stable sort). So the same run gives the same file, byte for byte.
         """
         if self._use_sim_time:
-            held = self._held + stamped
-            cut = self._sim_ns if not final else None
-            ready = [m for m in held if cut is None or m[0] < cut]
-            self._held = [m for m in held if cut is not None and m[0] >= cut]
-            ready.sort(key=lambda m: (m[0], m[1]))
+            held = self._held + stamped if self._held else stamped
+            if final:
+                ready, self._held = held, []
+            else:
+                cut = self._sim_ns
+                ready = [m for m in held if m[0] < cut]
+                self._held = [m for m in held if m[0] >= cut] if len(ready) < len(held) else []
+            ready.sort(key=_by_time_and_topic)
         else:
             ready = stamped
-        for log_time, topic, data in ready:
-            if not self.bag.has_topic(topic):
+        bag = self.bag
+        for _, topic, _ in ready:
+            if not bag.has_topic(topic):
                 offered = self._discovered_qos(topic) or self._offered.get(topic, [])
-                self.bag.add_topic(topic, self._types[topic], offered)
-            self.bag.write(topic, log_time, data)
+                bag.add_topic(topic, self._types[topic], offered)
+        bag.write_many(ready)
         return len(ready)
 
     def pump(self) -> int:

@@ -24,9 +24,13 @@ do not use the rosbags writer as a context manager across a spin: an exception i
 
 from __future__ import annotations
 
+import functools
 import struct
 import time
+from collections import defaultdict
 from collections.abc import Callable, Sequence
+from io import BytesIO
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +44,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.msg import get_types_from_msg
 
@@ -67,9 +71,17 @@ def msgdef_and_hash(msgtype: str, typestore: Any = None) -> tuple[str, str]:
     The hash is computed from the definition the bag carries, so a reader that rebuilds the
     types from the bag (rosbags' AnyReader does and checks it) gets the same hash.
     """
-    store = typestore or kilted_typestore()
-    msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
-    return msgdef, store.hash_rihs01(msgtype)
+    if typestore is None:
+        return _kilted_msgdef_and_hash(msgtype)
+    msgdef, _ = typestore.generate_msgdef(msgtype, ros_version=2)
+    return msgdef, typestore.hash_rihs01(msgtype)
+
+
+@functools.cache
+def _kilted_msgdef_and_hash(msgtype: str) -> tuple[str, str]:
+    """``msgdef_and_hash`` from the Kilted typestore, kept: generating them takes 2-5 ms a type,
+    which a recorder's first message on a topic would otherwise pay in the middle of a run."""
+    return msgdef_and_hash(msgtype, kilted_typestore())
 
 
 def hash_of_msgdef(msgtype: str, msgdef: str) -> str:
@@ -114,6 +126,13 @@ def qos_from_rclpy(profile: Any) -> Qos:
 # id, sequence (0, as rosbags writes), log time, publish time (= log time)
 _MESSAGE_RECORD = struct.Struct("<BQHIQQ")
 _ROSBAGS_CHUNK_BYTES = 2**20  # rosbags closes a chunk beyond this
+# close_chunk's records: opcode + length; a Chunk's head (start, end, uncompressed size, crc 0,
+# compression's length); a ChunkIndex's head (start, end, chunk offset and length); fields
+_RECORD_HEAD = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQII")
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")
+_CHANNEL_OFFSET = struct.Struct("<HQ")
+_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 
 
 def _chunked_mcap_writer(chunk_bytes: int) -> type[McapWriter]:
@@ -142,8 +161,38 @@ def _chunked_mcap_writer(chunk_bytes: int) -> type[McapWriter]:
                 self.close_chunk()
 
         def close_chunk(self) -> None:
-            super().close_chunk()
-            self.bio.flush()  # the completed chunk and its message indexes reach the kernel
+            """rosbags' ``McapWriter.close_chunk`` byte for byte, each message index packed
+            in one call (it writes two ``int.to_bytes`` per message: ~2 ms for a 256 KiB
+            chunk, a late plant tick in ``mm_stack``), then a flush."""
+            chunk, bio = self.chunk, self.bio
+            start, end, size = chunk.message_start_time, chunk.message_end_time, chunk.bio.tell()
+            compression = self.compression.encode()
+            compressed = self.compressor(chunk.bio.getvalue())
+            head = _CHUNK_HEAD.pack(start, end, size, 0, len(compression))
+            body = b"".join((head, compression, _U64.pack(len(compressed)), compressed))
+            chunk_start = bio.tell()
+            bio.write(_RECORD_HEAD.pack(0x06, len(body)))
+            bio.write(body)
+            chunk_end = bio.tell()
+            offsets: list[tuple[int, int]] = []
+            for cid, msgs in chunk.msgs.items():
+                offsets.append((cid, bio.tell()))
+                index = struct.pack(f"<HI{2 * len(msgs)}Q", cid, 16 * len(msgs), *chain(*msgs))
+                bio.write(_RECORD_HEAD.pack(0x07, len(index)))
+                bio.write(index)
+            rec = BytesIO()
+            rec.write(_CHUNK_INDEX_HEAD.pack(start, end, chunk_start, chunk_end - chunk_start))
+            rec.write(_U32.pack(10 * len(offsets)))
+            for cid, offset in offsets:
+                rec.write(_CHANNEL_OFFSET.pack(cid, offset))
+            rec.write(_U64.pack(bio.tell() - chunk_end))
+            rec.write(_U32.pack(len(compression)))
+            rec.write(compression)
+            rec.write(_U64.pack(len(compressed)))
+            rec.write(_U64.pack(size))
+            self.chunks.append(rec)
+            self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+            bio.flush()  # the completed chunk and its message indexes reach the kernel
 
         def pending_bytes(self) -> int:
             return self.chunk.bio.tell()
@@ -228,6 +277,23 @@ class BagWriter:
         storage.write(connection, log_time_ns, data)
         self._writer.counts[connection.id] += 1
         self.written[topic] += 1
+        self.maybe_flush()
+
+    def write_many(self, messages: Sequence[tuple[int, str, bytes | memoryview]]) -> None:
+        """``write`` for each (log time [ns], topic, data) in order (one call for a batch: the
+        recorder's per-message cost is mostly Python calls)."""
+        if not messages:
+            return
+        storage = self._writer.storage
+        if storage is None:
+            raise ValueError(f"{self.path}: the bag is closed")
+        connections, counts, written = self._connections, self._writer.counts, self.written
+        write = storage.write
+        for log_time_ns, topic, data in messages:
+            connection = connections[topic]
+            write(connection, log_time_ns, data)
+            counts[connection.id] += 1
+            written[topic] += 1
         self.maybe_flush()
 
     def maybe_flush(self) -> bool:

@@ -30,6 +30,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -76,9 +77,8 @@ class Knot:
     acc: float  # rad/s^2 (see the module docstring for which side)
 
 
-@dataclass(frozen=True)
-class Reference:
-    """A sample of the plan: phi_d, phi_d', phi_d''."""
+class Reference(NamedTuple):
+    """A sample of the plan: phi_d, phi_d', phi_d'' (a NamedTuple: one is made every period)."""
 
     pos: float
     vel: float

@@ -112,6 +112,7 @@ class SafetySupervisor:
         self._stop_off_since: float | None = None
         self._last_phi = math.nan
         self._range_armed = True
+        self._steady: Verdict | None = None  # the last "nothing changed" verdict (_verdict)
 
     def update(
         self,
@@ -195,4 +196,16 @@ class SafetySupervisor:
         return self._verdict(True)
 
     def _verdict(self, changed: bool) -> Verdict:
-        return Verdict(self.mode, self.reason, self.hold_angle, changed)
+        if changed:
+            return Verdict(self.mode, self.reason, self.hold_angle, True)
+        # nothing changed (nearly every sample): the last such verdict, if it still says so
+        # (it is immutable; the hold angle is the same object until it is set again)
+        steady = self._steady
+        if (
+            steady is None
+            or steady.mode != self.mode
+            or steady.reason is not self.reason
+            or steady.hold_angle is not self.hold_angle
+        ):
+            steady = self._steady = Verdict(self.mode, self.reason, self.hold_angle, False)
+        return steady

@@ -14,6 +14,7 @@ from typing import Any
 
 from std_msgs.msg import Float64
 
+from mm_control.laws.balancing import BalancingState
 from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
@@ -61,6 +62,10 @@ class BalancingNode(ControllerNode):
 
     def law_state(self) -> Any:
         return self.law.state
+
+    def law_state_values(self) -> tuple[type, tuple[Any, ...]] | None:
+        values = self.law.state_values
+        return None if values is None else (BalancingState, values)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -207,6 +207,7 @@ class ControllerNode(Node):
         self._last_state = StateSignals(0, (), ())
         self._signal_class: type | None = None  # state_signals' names are of this class
         self._signal_names: tuple[str, ...] = ()
+        self._signal_index: tuple[int, ...] | None = None  # their fields' positions (None: all)
         # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
         # a Python JointState (tens of us): this callback runs every period in both nodes
         sample_subscription(
@@ -314,21 +315,40 @@ class ControllerNode(Node):
         """The law's state dataclass after the last ``control`` call (None: nothing to say)."""
         return None
 
-    def state_signals(self) -> tuple[Sequence[str], Sequence[float]]:
-        """(names, values) of the numeric fields of ``law_state()``.
+    def law_state_values(self) -> tuple[type, tuple[Any, ...]] | None:
+        """(the state dataclass, its field values in order) after the last ``control`` call,
+        without building the dataclass (None: ``state_signals`` asks ``law_state()``)."""
+        return None
 
-        The names are found once per state class (this runs every period)."""
+    def state_signals(self) -> tuple[Sequence[str], Sequence[float]]:
+        """(names, values) of the numeric fields of the law's state.
+
+        The names are found once per state class (this runs every period); from
+        ``law_state_values`` where the law keeps its state as a tuple (no object a period)."""
+        fast = self.law_state_values()
+        if fast is not None:
+            cls, values = fast
+            if cls is not self._signal_class:
+                self._learn_signals(cls, values)
+            index = self._signal_index
+            return self._signal_names, values if index is None else tuple(
+                [values[i] for i in index]
+            )
         state = self.law_state()
         if state is None:
             return (), ()
         if type(state) is not self._signal_class:
-            self._signal_class = type(state)
-            self._signal_names = tuple(
-                f.name
-                for f in dataclasses.fields(state)
-                if isinstance(getattr(state, f.name), numbers.Real)
-            )
+            fields = dataclasses.fields(state)
+            self._learn_signals(type(state), tuple(getattr(state, f.name) for f in fields))
         return self._signal_names, tuple([getattr(state, name) for name in self._signal_names])
+
+    def _learn_signals(self, cls: type, values: tuple[Any, ...]) -> None:
+        """The names (and positions) of the fields of ``cls`` whose ``values`` are numbers."""
+        fields = dataclasses.fields(cls)
+        numeric = [i for i, v in enumerate(values) if isinstance(v, numbers.Real)]
+        self._signal_class = cls
+        self._signal_names = tuple(fields[i].name for i in numeric)
+        self._signal_index = None if len(numeric) == len(fields) else tuple(numeric)
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         result = refuse_run_time_changes(changes)

@@ -153,6 +153,7 @@ class LockstepGraph:
         self._payloads = sorted(scenario.payload_changes)
         self._resets = sorted(scenario.resets)
         self._expected_plans = 1  # the planner's hold plan, made on the first feedback
+        self._settled_on: Any = object()  # the planner's plan the controllers were seen with
         self._truth: list[tuple] = []
         self._tracking_rows: dict[int, tuple[float, float, float, float]] = {}
         self._state_index: list[int] | None = None
@@ -170,9 +171,13 @@ class LockstepGraph:
         # Every controller node takes the plan (for its supervisor), not only the followers.
         # The latest plan, not a count: the topic keeps one message, so a plan replaced
         # before a controller took it is never received (seen: a hang a few runs in ten).
-        return all(
-            f.last_trajectory == planner.last_trajectory for f in (self.tracking, self.balancing)
-        )
+        latest = planner.last_trajectory
+        if latest is self._settled_on:  # (only the planner makes plans: settled it stays)
+            return True
+        settled = all(f.last_trajectory == latest for f in (self.tracking, self.balancing))
+        if settled:
+            self._settled_on = latest
+        return settled
 
     def _on_sample(self, plant: JointPlant) -> bool:
         t, period = plant.time, plant.period

@@ -13,9 +13,9 @@ alone, composed in one process the way a ROS 2 component container composes node
 ``name`` take it -- ``mode`` and ``duration`` only the plant, ``control_period`` the plant and
 both controllers; ``-r __ns:=/joint4`` puts all in a namespace). An override no node of the
 stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all
-(the recorder: a SingleThreadedExecutor turned between its events, ``ProcessSpinner``),
-so a 1 kHz tick costs no inter-process wake-ups: in real time the commands of sample k reach
-the plant without a DDS round trip between processes. The per-sample topics (feedback, ground
+(the recorder too: its per-sample topics come by the bus, ``ProcessSpinner``), so a 1 kHz
+tick costs no inter-process wake-ups: in real time the commands of sample k reach the plant
+without a DDS round trip between processes. The per-sample topics (feedback, ground
 truth, commands, states, estimate, ``/clock``) go between the nodes over the intra-process
 bus (``mm_msgs_py.intra_process``, what rclcpp's intra-process communication does), and
 to the middleware only when someone outside listens; ``--no-intra-process`` sends them over
@@ -43,13 +43,14 @@ from mm_sim.node.plant_node import PlantNode
 def stack_factories(
     recorder: Callable[[], Any] | None = None, planner: bool = True
 ) -> list[Callable[[], Any]]:
-    """What builds each node of the stack: the recorder first (so it hears everything), then
-    the listeners, the plant last (so none of them misses its first sample)."""
-    factories: list[Callable[[], Any]] = [] if recorder is None else [recorder]
-    if planner:
-        factories.append(PlannerNode)
+    """What builds each node of the stack: the listeners, the plant, then the recorder. None
+    misses the first sample: the plant starts from its timer, once the process spins. The
+    recorder comes last so that every publisher is there when it starts: it puts their topics
+    into the bag then, not at each topic's first message in the middle of the first periods."""
+    factories: list[Callable[[], Any]] = [PlannerNode] if planner else []
     # (in one process the controllers are there: the plant waits for them in real time too)
-    return [*factories, TrackingNode, BalancingNode, lambda: PlantNode(peers_in_process=True)]
+    factories += [TrackingNode, BalancingNode, lambda: PlantNode(peers_in_process=True)]
+    return factories if recorder is None else [*factories, recorder]
 
 
 def main(argv: Sequence[str] | None, recorder_class: Any) -> int:

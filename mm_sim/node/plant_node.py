@@ -43,7 +43,7 @@ from std_msgs.msg import Float64
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import CdrFormatError, clock_cdr, float64_from_cdr
 from mm_msgs_py.intra_process import sample_publisher, sample_subscription
-from mm_msgs_py.messages import diagnostic_status, ns_to_stamp
+from mm_msgs_py.messages import diagnostic_status, diagnostics_cdr, ns_to_stamp
 from mm_msgs_py.node_runtime import (
     LogThrottle,
     PeerTimeoutError,
@@ -448,8 +448,6 @@ class PlantNode(Node):
         return True
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
-        arr = DiagnosticArray()
-        ns_to_stamp(stamp_ns, arr.header.stamp)
         timing = timing_status(
             self.mode, self.stepping, self.samples_published, self.feedback_published
         )
@@ -458,11 +456,8 @@ class PlantNode(Node):
         if self._diagnostics_published % PHYSICS_EVERY == 0:
             reports.append(physics_status(self.plant.params))
         self._diagnostics_published += 1
-        for report in reports:
-            arr.status.append(
-                diagnostic_status(report.name, report.level, report.message, report.values)
-            )
-        self._diag_pub.publish(arr)
+        # (the CDR bytes at once: ~50 key-values as message objects took ~0.5 ms a time)
+        self._diag_pub.publish(diagnostics_cdr(stamp_ns, reports))
 
 
 def main(args: list[str] | None = None) -> int:
