@@ -116,22 +116,28 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         ex.shutdown()
 
 
-def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits(namespace):
+def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits(
+    namespace, tmp_path
+):
     """Lockstep, separate processes: while the tracking controller is dead the plant waits
     (re-sending the pending sample); a new process answers it and the run goes on, holding."""
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
     ns = ["--ros-args", "-r", f"__ns:={namespace}"]
     env = dict(os.environ)
+    logs: list = []
 
     def start(module: str, *params: str) -> subprocess.Popen:
         args = [a for p in params for a in ("-p", p)]
-        return subprocess.Popen(
-            [sys.executable, "-m", module, *ns, *args],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
+        log = tmp_path / f"{len(logs)}_{module.rsplit('.', 1)[-1]}.log"
+        logs.append(log)
+        with log.open("w") as out:  # (each process's log, shown if the test fails)
+            return subprocess.Popen(
+                [sys.executable, "-m", module, *ns, *args],
+                env=env,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
 
     procs = {
         "tracking": start("mm_control.nodes.tracking_node"),
@@ -159,7 +165,8 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         spin_until(ex, lambda: False, 1.0)
         assert user.truth.stamp_ns == waiting_at  # the plant waits for the dead peer
         procs["tracking (restarted)"] = start("mm_control.nodes.tracking_node")
-        assert spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
+        rejoined = spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
+        assert rejoined, "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs)
         assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
     finally:
         codes = stop_processes(procs)

@@ -85,14 +85,12 @@ def _alpha(dt: float, tau: float) -> float:
 
 def non_finite(feedback: MotorFeedback) -> bool:
     """True when a velocity or current of the sample is NaN or infinite."""
-    return not all(
-        math.isfinite(v)
-        for v in (
-            feedback.micro_velocity,
-            feedback.macro_velocity,
-            feedback.micro_current,
-            feedback.macro_current,
-        )
+    isfinite = math.isfinite  # (written out, no generator: this runs every period)
+    return not (
+        isfinite(feedback.micro_velocity)
+        and isfinite(feedback.macro_velocity)
+        and isfinite(feedback.micro_current)
+        and isfinite(feedback.macro_current)
     )
 
 
@@ -112,13 +110,12 @@ def encoder_jump(
     quantization. A glitch of a few hundred counts is far beyond that.
     """
     limit = config.max_motor_speed * max(dt, 0.0) * counts_per_turn / (2.0 * math.pi) + 1.0
-    for name, before, now in (
-        ("micro", previous.micro_counts, feedback.micro_counts),
-        ("macro", previous.macro_counts, feedback.macro_counts),
-    ):
-        if abs(now - before) > limit:
-            return f"{name} encoder jumped {now - before} counts in {dt * 1e3:.3g} ms"
-    return None
+    micro = feedback.micro_counts - previous.micro_counts
+    macro = feedback.macro_counts - previous.macro_counts
+    if -limit <= micro <= limit and -limit <= macro <= limit:  # (every period: no loop)
+        return None
+    name, jump = ("micro", micro) if abs(micro) > limit else ("macro", macro)
+    return f"{name} encoder jumped {jump} counts in {dt * 1e3:.3g} ms"
 
 
 class MeasurementProcessor:

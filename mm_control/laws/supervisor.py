@@ -131,6 +131,15 @@ class SafetySupervisor:
         )
         if not c.enabled or self.mode == ZEROED:
             return self._verdict(False)
+        if max(speeds) > c.dead_encoder_speed:  # (else no encoder can be dead: most periods)
+            dead = self._dead_encoder(t, phi, speeds)
+            if dead is not None:
+                return dead
+        return self._check_motion(t, phi, reference)
+
+    def _dead_encoder(self, t: float, phi: float, speeds: tuple[float, float]) -> Verdict | None:
+        """The trip of an encoder whose count stood still too long while its motor turned."""
+        c = self.config
         for name, watch, speed in zip(("micro", "macro"), self._watch, speeds, strict=True):
             if t - watch.since >= c.dead_encoder_window and speed > c.dead_encoder_speed:
                 counts_missed = speed * (t - watch.since) / (TWO_PI / self._tr.counts_per_turn)
@@ -141,6 +150,11 @@ class SafetySupervisor:
                     f"{name} encoder dead: count stuck for {t - watch.since:.3f} s while the "
                     f"back-EMF says {speed:.0f} rad/s (about {counts_missed:.0f} counts missed)",
                 )
+        return None
+
+    def _check_motion(self, t: float, phi: float, reference: float | None) -> Verdict:
+        """The controlled stop's progress, the operating range and the tracking error."""
+        c = self.config
         if self.mode == STOPPING:
             if abs(phi - self.hold_angle) <= c.max_tracking_error:
                 self._stop_off_since = None

@@ -14,7 +14,7 @@ from typing import Any
 
 from std_msgs.msg import Float64
 
-from mm_control.laws.balancing import BalancingState
+from mm_control.laws.balancing import BalancingController, BalancingState
 from mm_control.laws.measurement import Measurement
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
@@ -64,7 +64,9 @@ class BalancingNode(ControllerNode):
         return self.law.state
 
     def law_state_values(self) -> tuple[type, tuple[Any, ...]] | None:
-        values = self.law.state_values
+        if type(self.law) is not BalancingController:  # (other schemes: they build their state)
+            return None
+        values = self.law.state_values  # (the default law keeps it as a tuple)
         return None if values is None else (BalancingState, values)
 
 

@@ -208,6 +208,8 @@ class ControllerNode(Node):
         self._signal_class: type | None = None  # state_signals' names are of this class
         self._signal_names: tuple[str, ...] = ()
         self._signal_index: tuple[int, ...] | None = None  # their fields' positions (None: all)
+        self._law_names: Any = None  # the signal names ~/state was last built for,
+        self._state_names: tuple[str, ...] = ()  # and those with "safety_mode"
         # raw: the sample is decoded from its CDR bytes (a few us) instead of rclpy building
         # a Python JointState (tens of us): this callback runs every period in both nodes
         sample_subscription(
@@ -474,9 +476,11 @@ class ControllerNode(Node):
                 for n, v in zip(names, values, strict=True)
             ]
         if names:
-            names, values = (*names, "safety_mode"), (*values, mode)
+            if names is not self._law_names:  # the names do not change: once
+                self._law_names, self._state_names = names, (*names, "safety_mode")
+            names, values = self._state_names, (*values, mode)
             encoder = self._state_cdr
-            if encoder is None or encoder.names != names:  # the names do not change: once
+            if encoder is None or (encoder.names is not names and encoder.names != names):
                 encoder = self._state_cdr = JointStateCdr(names, len(names))
             try:
                 data = encoder.encode(stamp_ns, values)

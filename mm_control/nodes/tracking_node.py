@@ -15,7 +15,7 @@ from typing import Any
 from std_msgs.msg import Float64
 
 from mm_control.laws.measurement import Measurement
-from mm_control.laws.tracking import TrackingState
+from mm_control.laws.tracking import TrackingController, TrackingState
 from mm_control.nodes.controller_node import ControllerNode
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import float64_cdr
@@ -42,7 +42,9 @@ class TrackingNode(ControllerNode):
         return self.law.state
 
     def law_state_values(self) -> tuple[type, tuple[Any, ...]] | None:
-        values = self.law.state_values
+        if type(self.law) is not TrackingController:  # (other schemes: they build their state)
+            return None
+        values = self.law.state_values  # (the default law keeps it as a tuple)
         return None if values is None else (TrackingState, values)
 
 
