@@ -66,3 +66,36 @@ def test_a_closed_bag_refuses_a_message(tmp_path):
     bag.close()
     with pytest.raises(ValueError, match="closed"):
         bag.write(TOPICS[1][0], 1, b"\x00\x01\x00\x00" + bytes(8))
+
+
+def test_a_background_file_writes_everything_in_order_and_reports_a_write_error(tmp_path):
+    from mm_control.bags.writer import BackgroundFile
+
+    path = tmp_path / "f"
+    out = BackgroundFile(path.open("wb"))
+    parts = [bytes([i % 251]) * (i % 7 + 1) for i in range(2000)]
+    buffer = bytearray(b"reused")
+    for part in parts:
+        out.write(part)
+    out.write(memoryview(buffer))
+    buffer[:] = b"XXXXXX"  # (what was written is a copy)
+    out.flush()
+    assert out.tell() == sum(map(len, parts)) + 6
+    out.close()
+    assert path.read_bytes() == b"".join(parts) + b"reused"
+
+    class FullDisk:
+        def tell(self) -> int:
+            return 0
+
+        def write(self, data: bytes) -> int:
+            raise OSError(28, "No space left on device")
+
+        def flush(self) -> None: ...
+
+        def close(self) -> None: ...
+
+    failing = BackgroundFile(FullDisk())
+    failing.write(b"chunk")
+    with pytest.raises(OSError, match="No space"):
+        failing.close()  # (at the latest: the next call after the failed write raises it)

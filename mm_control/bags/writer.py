@@ -25,7 +25,9 @@ do not use the rosbags writer as a context manager across a spin: an exception i
 from __future__ import annotations
 
 import functools
+import queue
 import struct
+import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
@@ -135,10 +137,75 @@ _CHANNEL_OFFSET = struct.Struct("<HQ")
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 
 
+class BackgroundFile:
+    """A binary file written by a thread of its own: ``write`` queues a copy of the bytes and
+    returns, ``tell`` counts the bytes queued, ``flush`` has the thread flush what it wrote,
+    ``close`` waits until everything is written and closes the file.
+
+    Why: a recorder in a process that also runs the plant (``mm_stack``) wrote each 256 KiB
+    chunk in the plant's thread (0.3-0.9 ms, a late 1 ms tick); the thread's ``write`` runs
+    without the GIL. The order of the writes is kept (one queue). A write error is raised
+    by the next ``write``, ``flush`` or ``close``."""
+
+    _FLUSH = object()
+
+    def __init__(self, raw: Any) -> None:
+        self._raw = raw
+        self._position = raw.tell()
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="mm_bag_file", daemon=True)
+        self._thread.start()
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        self._raise_error()
+        data = bytes(data)  # (a copy: a caller's buffer may change once this returns)
+        self._queue.put(data)
+        self._position += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._position
+
+    def flush(self) -> None:
+        self._raise_error()
+        self._queue.put(self._FLUSH)
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+            self._raw.close()
+        self._raise_error()
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _run(self) -> None:
+        raw, get, flush = self._raw, self._queue.get, self._FLUSH
+        while (item := get()) is not None:
+            if self._error is not None:
+                continue  # (the first error is raised; what follows it is not written)
+            try:
+                if item is flush:
+                    raw.flush()
+                else:
+                    raw.write(item)
+            except BaseException as err:  # (raised in the caller's thread, next call)
+                self._error = err
+
+
 def _chunked_mcap_writer(chunk_bytes: int) -> type[McapWriter]:
-    """rosbags' MCAP storage writer with a chunk size of ``chunk_bytes`` and a flush per chunk."""
+    """rosbags' MCAP storage writer with a chunk size of ``chunk_bytes``, a flush per chunk,
+    and its file written by a thread (``BackgroundFile``)."""
 
     class ChunkedMcapWriter(McapWriter):
+        def __init__(self, path: Path, compression: Any) -> None:
+            super().__init__(path, compression)
+            self.bio = BackgroundFile(self.bio)  # (the magic and header: already written)
+
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
             """rosbags' ``McapWriter.write`` byte for byte, the record in one ``pack`` (it
             builds a BytesIO and five small writes per message: the recorder's main cost)."""
