@@ -141,8 +141,9 @@ def diagnostic_array_cdr(
     """The CDR bytes of a ``diagnostic_msgs/DiagnosticArray`` (empty frame id) at ``stamp_ns``
     [ns] holding ``statuses``: (level, name, message, hardware_id, [(key, value), ...]) each.
 
-    What rclpy's serialization of the message objects gives, byte for byte, at a fraction of
-    the cost: a plant's 10 Hz diagnostics (some 50 key-values) took ~0.5 ms as objects."""
+    The message rclpy's serialization of the objects gives, in the same layout (its padding
+    bytes zeroed; rclpy leaves them unset), at a fraction of the cost: a plant's 10 Hz
+    diagnostics (some 50 key-values) took ~0.5 ms as objects."""
     sec, nanosec = divmod(stamp_ns, _NS)
     out = bytearray(_TIME.pack(CDR_LE, sec, nanosec))
     put = _put_string
