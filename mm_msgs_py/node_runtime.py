@@ -156,9 +156,10 @@ class ProcessSpinner:
         others = [n for n in self.nodes if n not in polled]
         self.executor = cheapest_executor() if others else None
         self.polled = SingleThreadedExecutor() if polled else None
+        # (the EventsExecutor runs every subscription's callback, a polled group's too)
+        events = bool(others) and not isinstance(self.executor, SingleThreadedExecutor)
         for node in others:
             self.executor.add_node(node)
-            events = not isinstance(self.executor, SingleThreadedExecutor)  # EventsExecutor
             if events and getattr(node, "polls_subscriptions", False):
                 node.messages_by_callback = True  # its polls need not take any more
         for node in polled:
