@@ -30,6 +30,12 @@ graph would otherwise run its whole duration inside its first publication, its t
 services starved); ``backlog`` then says so, the ``on_backlog`` callbacks are called (a
 spinner ends its slice) and ``resume()`` goes on.
 
+A reader that only keeps what it hears (a recorder on sim time) can instead give
+``sample_subscription`` a ``log``: a list the publishers append ``(time_ns, label, data)`` to
+as they publish (the tuples ``poll`` reads), with no queue and no callback. Its entries are in
+publication order, which is the order the FIFO delivers in: such a reader hears the same
+sequence either way.
+
 Outside ``enabled`` both functions give the plain rclpy publisher and raw subscription.
 """
 
@@ -51,6 +57,7 @@ BUDGET = 0.002  # s wall: a drain's longest run before the executor gets its tur
 LISTENER_CHECK = 0.05
 
 Reader = Callable[[bytes], None]
+Log = list[tuple[int, Any, bytes]]  # a tap's entries: (time [ns, system clock], label, data)
 
 
 class LocalSubscription:
@@ -58,10 +65,23 @@ class LocalSubscription:
     node's reader in the ROS graph; ``destroy()`` ends both)."""
 
     def __init__(
-        self, bus: IntraProcess, node: Any, topic_name: str, callback: Reader, dds: Any = None
+        self,
+        bus: IntraProcess,
+        node: Any,
+        topic_name: str,
+        callback: Reader,
+        dds: Any = None,
+        tap: tuple[Log, Any] | None = None,
     ) -> None:
         self.bus, self.node, self.topic_name, self.callback = bus, node, topic_name, callback
         self.dds = dds
+        self.tap = tap  # (log, label): publishers append to the log instead of a delivery
+
+    def end_tap(self) -> None:
+        """A tap: the publishers stop appending to its log (its rclpy reader stays)."""
+        if self.tap is not None:
+            self.bus.taps(self.topic_name).remove(self.tap)
+            self.tap = None
 
     def destroy(self) -> None:
         self.bus.unsubscribe(self)
@@ -82,6 +102,7 @@ class LocalPublisher:
         self.publisher = publisher
         self.topic_name: str = publisher.topic_name
         self._readers = bus.readers(self.topic_name)  # (the bus's own list: kept up to date)
+        self._taps = bus.taps(self.topic_name)  # (the same)
         self._dds_count = publisher.get_subscription_count
         bus.publishers[self.topic_name] = bus.publishers.get(self.topic_name, 0) + 1
         self._listened = False  # a subscriber outside the bus was matched at the last look
@@ -97,6 +118,10 @@ class LocalPublisher:
             self._listened = self._dds_count() > self.bus.readers_in_graph(self.topic_name)
         if self._listened:
             self.publisher.publish(data)
+        if self._taps:  # (before a drain below can publish later messages)
+            entry_time = time.time_ns()
+            for log, label in self._taps:
+                log.append((entry_time, label, data))
         if self._readers:
             self.bus.post(self._readers, data)
 
@@ -111,6 +136,7 @@ class IntraProcess:
 
     def __init__(self) -> None:
         self._readers: dict[str, list[Reader]] = {}
+        self._taps: dict[str, list[tuple[Log, Any]]] = {}
         self._subscriptions: list[LocalSubscription] = []
         self._queue: deque[tuple[list[Reader], bytes]] = deque()
         self._draining = False
@@ -124,12 +150,25 @@ class IntraProcess:
     def readers(self, topic_name: str) -> list[Reader]:
         return self._readers.setdefault(topic_name, [])
 
+    def taps(self, topic_name: str) -> list[tuple[Log, Any]]:
+        return self._taps.setdefault(topic_name, [])
+
     def subscribe(
-        self, node: Any, topic_name: str, callback: Reader, dds: Any = None
+        self,
+        node: Any,
+        topic_name: str,
+        callback: Reader,
+        dds: Any = None,
+        tap: tuple[Log, Any] | None = None,
     ) -> LocalSubscription:
-        sub = LocalSubscription(self, node, topic_name, callback, dds)
+        """A bus subscription: ``callback`` gets each message, or with ``tap`` = (log,
+        label) the publishers append ``(time_ns, label, data)`` to ``log`` instead."""
+        sub = LocalSubscription(self, node, topic_name, callback, dds, tap)
         self._subscriptions.append(sub)
-        self.readers(topic_name).append(callback)
+        if tap is None:
+            self.readers(topic_name).append(callback)
+        else:
+            self.taps(topic_name).append(tap)
         if dds is not None:
             self._in_graph[topic_name] = self._in_graph.get(topic_name, 0) + 1
         return sub
@@ -137,7 +176,11 @@ class IntraProcess:
     def unsubscribe(self, sub: LocalSubscription) -> None:
         if sub in self._subscriptions:
             self._subscriptions.remove(sub)
-            self._readers[sub.topic_name].remove(sub.callback)
+            readers = self.readers(sub.topic_name)
+            if sub.tap is not None:
+                sub.end_tap()
+            elif sub.callback in readers:  # (not: a tap that ended)
+                readers.remove(sub.callback)
             if sub.dds is not None:
                 self._in_graph[sub.topic_name] -= 1
 
@@ -289,17 +332,25 @@ def sample_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
 
 
 def sample_subscription(
-    node: Any, msg_type: Any, topic: str, callback: Reader, qos: Any, **kwargs: Any
+    node: Any,
+    msg_type: Any,
+    topic: str,
+    callback: Reader,
+    qos: Any,
+    tap: tuple[Log, Any] | None = None,
+    **kwargs: Any,
 ) -> Any:
     """A raw subscription of the node (its callback gets CDR bytes): a bus subscription for
-    a per-sample topic if the node joined a bus, else rclpy's."""
+    a per-sample topic if the node joined a bus, else rclpy's. ``tap`` = (log, label): on
+    the bus, what this process publishes is appended to ``log`` (``IntraProcess.subscribe``);
+    ``callback`` still gets what comes from another process."""
     bus = _join(node)
     name = node.resolve_topic_name(topic)
     if bus is None or not _is_sample_topic(node, name):
         return node.create_subscription(msg_type, topic, callback, qos, raw=True, **kwargs)
     reader = bus.from_elsewhere(name, callback)
     dds = node.create_subscription(msg_type, topic, reader, qos, raw=True, **kwargs)
-    return bus.subscribe(node, name, callback, dds)
+    return bus.subscribe(node, name, callback, dds, tap)
 
 
 def end_subscription(node: Any, subscription: Any) -> None:

@@ -51,6 +51,7 @@ import re
 import struct
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -111,6 +112,7 @@ def _received_ns(info: Any) -> int:
 
 _by_reception = operator.itemgetter(0)  # (log time, topic, data) -> log time
 _by_time_and_topic = operator.itemgetter(0, 1)  # -> (log time, topic): canonical order
+_TOPIC = operator.itemgetter(1)
 
 
 def _clock_ns(data: bytes, default: int) -> int:
@@ -300,11 +302,14 @@ class RecorderNode(Node):
     def _create_polled_subscription(
         self, msg_class: Any, resolved: str, qos: QoSProfile, record: bool = True
     ) -> Any:
-        callback = functools.partial(self._on_callback, resolved if record else None)
+        label = resolved if record else None
+        callback = functools.partial(self._on_callback, label)
         # (a per-sample topic in a process with an intra-process bus: a bus subscription,
-        # whose callback queues the bytes for the next poll like the EventsExecutor's)
+        # whose callback queues the bytes for the next poll like the EventsExecutor's; on sim
+        # time a tap: the publishers queue them themselves, ~1.5 us a message less)
+        tap = (self._pending, label) if self._use_sim_time else None
         return sample_subscription(
-            self, msg_class, resolved, callback, qos, callback_group=self._polled_group
+            self, msg_class, resolved, callback, qos, tap=tap, callback_group=self._polled_group
         )
 
     def _on_callback(self, topic: str | None, data: bytes) -> None:
@@ -317,13 +322,10 @@ class RecorderNode(Node):
         1 kHz graph took 0.5-2.7 ms in one go, late enough to delay the plant's next tick in
         ``mm_stack``; a few us a message, spread over the period, do not.
         """
-        if topic is None:
-            self._pending.append((time.time_ns(), topic, data))
+        if topic is None or self._use_sim_time or self._closed:
+            self._pending.append((time.time_ns(), topic, data))  # (poll counts it)
             return
         self.received[topic] += 1
-        if self._use_sim_time or self._closed:
-            self._pending.append((time.time_ns(), topic, data))
-            return
         now = time.time_ns()
         previous = self._last_reception.get(topic, 0)
         if now < previous:  # (per topic, log times never decrease)
@@ -365,14 +367,20 @@ class RecorderNode(Node):
         Order and log time. Each message carries its DDS reception time, made non-decreasing
         per topic (a reliable sample repaired by a re-send arrives after later ones, but is
         taken, and kept, in publication order); the batch is merged across topics by that
-        time (stable), so each topic keeps its order. The log time is that reception time,
-        or with ``use_sim_time`` the time of the last ``/clock`` received before the message:
-        what the node's clock read when the message arrived.
+        time (stable), so each topic keeps its order; a batch that came by callbacks only is
+        kept in the order they came, the order of reception (a bus's delivery order). The log
+        time is that reception time, or with ``use_sim_time`` the time of the last ``/clock``
+        received before the message: what the node's clock read when the message arrived.
         """
         if self._closed:
             return 0
-        batch, self._pending = self._pending, []
+        batch = self._pending.copy()  # (the list stays: bus publishers append to it)
+        self._pending.clear()
+        from_callbacks = len(batch)
         received = self.received
+        for topic, n in Counter(map(_TOPIC, batch)).items():
+            if topic is not None:
+                received[topic] += n
         for topic, sub in () if self.messages_by_callback else self._recorded_subs.items():
             if isinstance(sub, LocalSubscription):  # on the bus: its callback queued them,
                 if sub.bus.publishers.get(topic):  # unless no publisher is in the process
@@ -394,22 +402,27 @@ class RecorderNode(Node):
                     batch.append((_received_ns(taken[1]), None, taken[0]))
         if not batch:
             return 0
-        last = self._last_reception
-        for i, (received_ns, topic, data) in enumerate(batch):
-            previous = last.get(topic, 0)
-            if received_ns < previous:
-                batch[i] = (previous, topic, data)
-            else:
-                last[topic] = received_ns
-        batch.sort(key=_by_reception)
-        sim_before = self._sim_ns
+        if len(batch) > from_callbacks:  # taken ones too: merged by reception time
+            last = self._last_reception
+            for i, (received_ns, topic, data) in enumerate(batch):
+                previous = last.get(topic, 0)
+                if received_ns < previous:
+                    batch[i] = (previous, topic, data)
+                else:
+                    last[topic] = received_ns
+            batch.sort(key=_by_reception)
+        # (else the callbacks' order: the order of reception, a bus's delivery order)
+        sim_before = sim_ns = self._sim_ns
+        sim_time, clock = self._use_sim_time, topics.CLOCK
         stamped = []
+        append = stamped.append
         for received_ns, topic, data in batch:
-            if topic == topics.CLOCK or topic is None:
-                self._sim_ns = _clock_ns(data, self._sim_ns)
+            if topic is None or topic == clock:
+                sim_ns = _clock_ns(data, sim_ns)
                 if topic is None:
                     continue
-            stamped.append((self._sim_ns if self._use_sim_time else received_ns, topic, data))
+            append((sim_ns if sim_time else received_ns, topic, data))
+        self._sim_ns = sim_ns
         if self._use_sim_time and self._sim_ns != sim_before:
             self.get_clock().set_ros_time_override(Time(nanoseconds=self._sim_ns))
         return self._write(stamped, final=False)
@@ -434,7 +447,7 @@ class RecorderNode(Node):
         else:
             ready = stamped
         bag = self.bag
-        for _, topic, _ in ready:
+        for topic in dict.fromkeys(map(_TOPIC, ready)):  # (first seen first: the same ids)
             if not bag.has_topic(topic):
                 offered = self._discovered_qos(topic) or self._offered.get(topic, [])
                 bag.add_topic(topic, self._types[topic], offered)
@@ -476,6 +489,9 @@ class RecorderNode(Node):
             print(f"[WARN] [{self.get_name()}]: last poll failed ({err!r})", file=sys.stderr)
         self._write([], final=True)  # the last instant, held until now
         self._closed = True
+        for sub in (*self._recorded_subs.values(), self._clock_sub):
+            if isinstance(sub, LocalSubscription):
+                sub.end_tap()  # (nothing is appended to _pending from now on)
         for topic, msgtype in self._types.items():
             if not self.bag.has_topic(topic):
                 self.bag.add_topic(topic, msgtype, self._offered.get(topic, []))

@@ -25,19 +25,23 @@ do not use the rosbags writer as a context manager across a spin: an exception i
 from __future__ import annotations
 
 import functools
+import operator
 import queue
 import struct
 import threading
 import time
-from collections import defaultdict
-from collections.abc import Callable, Sequence
-from io import BytesIO
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from io import BytesIO, StringIO
 from itertools import chain
 from pathlib import Path
 from typing import Any
 
 from rosbags.interfaces import (
     Connection,
+    ConnectionExtRosbag2,
+    MessageDefinition,
+    MessageDefinitionFormat,
     Qos,
     QosDurability,
     QosHistory,
@@ -46,9 +50,11 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.msg import get_types_from_msg
+from ruamel.yaml import YAML
 
 BAG_VERSION = 9
 DEFAULT_CHUNK_BYTES = 256 * 1024
@@ -124,6 +130,18 @@ def qos_from_rclpy(profile: Any) -> Qos:
     )
 
 
+@functools.cache
+def qos_yaml(profiles: tuple[Qos, ...]) -> str:
+    """The offered QoS profiles as rosbags writes them into a channel's metadata (version 9),
+    kept per list: rosbags builds a ruamel dumper for every topic (~1.3 ms, paid by a recorder
+    at a topic's first message in the middle of a run), and a graph's topics share a few."""
+    stream = StringIO()
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    yaml.dump(dump_qos_v9(list(profiles)), stream)
+    return stream.getvalue().strip()
+
+
 # An MCAP Message record's head: opcode 0x05, record length (2 + 4 + 8 + 8 + data), channel
 # id, sequence (0, as rosbags writes), log time, publish time (= log time)
 _MESSAGE_RECORD = struct.Struct("<BQHIQQ")
@@ -135,6 +153,7 @@ _CHUNK_HEAD = struct.Struct("<QQQII")
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")
 _CHANNEL_OFFSET = struct.Struct("<HQ")
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
+_TOPIC = operator.itemgetter(1)  # (log time, topic, data) -> topic
 
 
 class BackgroundFile:
@@ -209,23 +228,49 @@ def _chunked_mcap_writer(chunk_bytes: int) -> type[McapWriter]:
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
             """rosbags' ``McapWriter.write`` byte for byte, the record in one ``pack`` (it
             builds a BytesIO and five small writes per message: the recorder's main cost)."""
-            if timestamp < self.message_start_time:
-                self.message_start_time = timestamp
-            if timestamp > self.message_end_time:
-                self.message_end_time = timestamp
-            cid = connection.id
-            self.channel_stats[cid] += 1
+            self.write_many(((timestamp, connection.id, data),))
+
+        def write_many(self, messages: Iterable[tuple[int, int, bytes | memoryview]]) -> None:
+            """``write`` for each (log time [ns], channel id, data) in order, in one loop: the
+            records of a batch go into the chunk in one ``join`` (a chunk that fills up is
+            closed after its last message, as ``write`` closes it)."""
+            stats, pack, limit = self.channel_stats, _MESSAGE_RECORD.pack, chunk_bytes
             chunk = self.chunk
-            if timestamp < chunk.message_start_time:
-                chunk.message_start_time = timestamp
-            if timestamp > chunk.message_end_time:
-                chunk.message_end_time = timestamp
-            bio = chunk.bio
-            chunk.msgs[cid].append((timestamp, bio.tell()))
-            bio.write(_MESSAGE_RECORD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
-            bio.write(data)
-            if bio.tell() >= chunk_bytes or bio.tell() > _ROSBAGS_CHUNK_BYTES:
-                self.close_chunk()
+            bio, index = chunk.bio, chunk.msgs
+            position = bio.tell()
+            first, last = chunk.message_start_time, chunk.message_end_time
+            parts: list[bytes | memoryview] = []
+            for timestamp, cid, data in messages:
+                if timestamp < first:
+                    first = timestamp
+                if timestamp > last:
+                    last = timestamp
+                stats[cid] += 1
+                index[cid].append((timestamp, position))
+                head = pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
+                parts.append(head)
+                parts.append(data)
+                position += 31 + len(data)  # (the head is 31 bytes)
+                if position >= limit or position > _ROSBAGS_CHUNK_BYTES:
+                    chunk.message_start_time, chunk.message_end_time = first, last
+                    self._note_times(first, last)
+                    bio.write(b"".join(parts))
+                    parts = []
+                    self.close_chunk()
+                    chunk = self.chunk
+                    bio, index = chunk.bio, chunk.msgs
+                    position = bio.tell()
+                    first, last = chunk.message_start_time, chunk.message_end_time
+            if parts:
+                chunk.message_start_time, chunk.message_end_time = first, last
+                self._note_times(first, last)
+                bio.write(b"".join(parts))
+
+        def _note_times(self, first: int, last: int) -> None:
+            if first < self.message_start_time:
+                self.message_start_time = first
+            if last > self.message_end_time:
+                self.message_end_time = last
 
         def close_chunk(self) -> None:
             """rosbags' ``McapWriter.close_chunk`` byte for byte, each message index packed
@@ -296,6 +341,7 @@ class BagWriter:
         self._writer.storage.bio.flush()  # type: ignore[union-attr]  # magic + header on disk
         self.mcap_path: Path = self._writer.storage.path  # type: ignore[union-attr]
         self._connections: dict[str, Connection] = {}
+        self._cids: dict[str, int] = {}  # channel ids by topic
         self.written: dict[str, int] = {}
         self._last_flush = self._wall()
         self._final_chunks = 0
@@ -323,26 +369,60 @@ class BagWriter:
             msgdef, rihs01 = msgdef_and_hash(msgtype)
         else:
             rihs01 = hash_of_msgdef(msgtype, msgdef)
-        self._connections[topic] = self._writer.add_connection(
-            topic,
-            msgtype,
-            msgdef=msgdef,
-            rihs01=rihs01,
-            serialization_format=serialization_format,
-            offered_qos_profiles=list(offered_qos_profiles),
+        self._connections[topic] = self._add_connection(
+            topic, msgtype, msgdef, rihs01, serialization_format, tuple(offered_qos_profiles)
         )
+        self._cids[topic] = self._connections[topic].id
         self.written[topic] = 0
+
+    def _add_connection(
+        self,
+        topic: str,
+        msgtype: str,
+        msgdef: str,
+        rihs01: str,
+        serialization_format: str,
+        offered: tuple[Qos, ...],
+    ) -> Connection:
+        """rosbags' ``Writer.add_connection`` (version 9) with the QoS YAML kept
+        (``qos_yaml``); ``add_topic`` has refused a second connection of a topic already."""
+        writer, storage = self._writer, self._writer.storage
+        if storage is None:
+            raise ValueError(f"{self.path}: the bag is closed")
+        idl = msgdef.startswith("=" * 80 + "\nIDL: ")
+        connection = Connection(
+            id=len(writer.connections) + 1,
+            topic=topic,
+            msgtype=msgtype,
+            msgdef=MessageDefinition(
+                MessageDefinitionFormat.IDL if idl else MessageDefinitionFormat.MSG, msgdef
+            ),
+            digest=rihs01,
+            msgcount=0,
+            ext=ConnectionExtRosbag2(
+                serialization_format=serialization_format, offered_qos_profiles=list(offered)
+            ),
+            owner=writer,
+        )
+        if msgtype not in writer.added_types:
+            storage.add_msgtype(connection)
+            writer.added_types.add(msgtype)
+        storage.add_connection(connection, qos_yaml(offered))
+        writer.connections.append(connection)
+        writer.counts[connection.id] = 0
+        return connection
 
     # --- messages ----------------------------------------------------------------------
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized (CDR) message; ``topic`` must have been added."""
-        # (rosbags' Writer.write checks what add_topic guarantees, then does these two)
-        connection = self._connections[topic]
         storage = self._writer.storage
         if storage is None:
             raise ValueError(f"{self.path}: the bag is closed")
-        storage.write(connection, log_time_ns, data)
-        self._writer.counts[connection.id] += 1
+        cid = self._cids.get(topic)
+        if cid is None:  # (what rosbags' Writer.write checks)
+            raise ValueError(f"{self.path}: topic {topic!r} is not in the bag")
+        storage.write_many(((log_time_ns, cid, data),))  # type: ignore[union-attr]
+        self._writer.counts[cid] += 1
         self.written[topic] += 1
         self.maybe_flush()
 
@@ -354,13 +434,15 @@ class BagWriter:
         storage = self._writer.storage
         if storage is None:
             raise ValueError(f"{self.path}: the bag is closed")
-        connections, counts, written = self._connections, self._writer.counts, self.written
-        write = storage.write
-        for log_time_ns, topic, data in messages:
-            connection = connections[topic]
-            write(connection, log_time_ns, data)
-            counts[connection.id] += 1
-            written[topic] += 1
+        cids, counts, written = self._cids, self._writer.counts, self.written
+        try:
+            records = [(t, cids[topic], data) for t, topic, data in messages]
+        except KeyError as err:  # (what rosbags' Writer.write checks)
+            raise ValueError(f"{self.path}: topic {err.args[0]!r} is not in the bag") from None
+        storage.write_many(records)  # type: ignore[union-attr]
+        for topic, n in Counter(map(_TOPIC, messages)).items():
+            written[topic] += n
+            counts[cids[topic]] += n
         self.maybe_flush()
 
     def maybe_flush(self) -> bool:

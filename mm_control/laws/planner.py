@@ -108,6 +108,8 @@ class CubicPlan:
             _segment(k1.t - k0.t, k0.pos, k0.vel, k1.pos, k1.vel)
             for k0, k1 in itertools.pairwise(self.knots)
         ]
+        self._last_t = math.nan  # the last sample asked for (NaN: none yet; NaN != any t)
+        self._last_reference = Reference(knots[0].pos, 0.0, 0.0)
 
     @classmethod
     def from_points(
@@ -154,6 +156,13 @@ class CubicPlan:
 
     def sample(self, t: float) -> Reference:
         """phi_d, phi_d', phi_d'' at t; holds the first/last position at rest outside."""
+        if t == self._last_t:  # (a controller and its law ask for the same sample)
+            return self._last_reference
+        self._last_reference = reference = self._sample(t)
+        self._last_t = t
+        return reference
+
+    def _sample(self, t: float) -> Reference:
         k = self.knots
         if t < k[0].t or len(k) == 1:
             return Reference(k[0].pos if t < k[0].t else k[-1].pos, 0.0, 0.0)

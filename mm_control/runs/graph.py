@@ -154,7 +154,8 @@ class LockstepGraph:
         self._resets = sorted(scenario.resets)
         self._expected_plans = 1  # the planner's hold plan, made on the first feedback
         self._settled_on: Any = object()  # the planner's plan the controllers were seen with
-        self._truth: list[tuple] = []
+        self._truth: list[tuple[float, ...]] = []  # the plant's truth_sample per sample
+        self._truth_steps: list[int] = []  # its step index
         self._tracking_rows: dict[int, tuple[float, float, float, float]] = {}
         self._state_index: list[int] | None = None
         self.plant.on_sample = self._on_sample
@@ -200,20 +201,9 @@ class LockstepGraph:
                 self.tracking.reset_supervisor()
             if topics.BALANCING_RESET_SUPERVISOR in services:
                 self.balancing.reset_supervisor()
-        g = plant.ground_truth
-        self._truth.append(
-            (
-                g.stamp_ns,
-                g.link_angle,
-                g.nut_position,
-                g.payload_mass,
-                g.micro_current,
-                g.macro_current,
-                g.micro_rate,
-                g.macro_rate,
-                g.nut_rate,
-            )
-        )
+        # (the plant's true numbers, turned into GroundTruth columns at the end: truth_columns)
+        self._truth_steps.append(plant.step_index)
+        self._truth.append(plant.truth_sample)
         # What the controllers said about the previous sample: the tracking ~/state and both
         # commands as sent (0 V when a supervisor zeroed them, not the law's last output).
         state = self.tracking.last_state
@@ -309,26 +299,30 @@ class LockstepGraph:
         self.executor.shutdown()
 
     def _result(self) -> ClosedLoopResult:
-        truth = np.array([row for row in self._truth if row[0] in self._tracking_rows])
-        trk = np.array([self._tracking_rows[int(ns)] for ns in truth[:, 0]])
+        period_ns = self.plant.plant.period_ns
+        rows = self._tracking_rows
+        kept = [i for i, k in enumerate(self._truth_steps) if k * period_ns in rows]
+        g = self.plant.plant.truth_columns(np.array([self._truth[i] for i in kept]))
+        stamps = np.array([self._truth_steps[i] * period_ns for i in kept])
+        trk = np.array([rows[int(ns)] for ns in stamps])
         p = self.plant.params
         lk = p.link
         balance_gain = lk.gravity * lk.link_length / (lk.spring_stiffness * lk.spring_radius)
-        currents = truth[:, 4:6]
+        currents = np.column_stack((g["micro_current"], g["macro_current"]))
         torques = currents * np.array([p.micro.torque_constant, p.macro.torque_constant])
         return ClosedLoopResult(
-            t=truth[:, 0] * 1e-9,
-            phi=truth[:, 1],
+            t=stamps * 1e-9,
+            phi=g["link_angle"],
             phi_d=trk[:, 0],
-            a=truth[:, 2],
+            a=g["nut_position"],
             a_balance_of_estimate=trk[:, 1] * balance_gain,
             m_hat=trk[:, 1],
-            m_true=truth[:, 3],
+            m_true=g["payload_mass"],
             voltages=trk[:, 2:4],
             currents=currents,
-            speeds=truth[:, 6:8],
+            speeds=np.column_stack((g["micro_rate"], g["macro_rate"])),
             torques=torques,
-            nut_speed=truth[:, 8],
+            nut_speed=g["nut_rate"],
             **hardware_limits(self.plant.plant),
             wall_time=self.wall_time,
         )
