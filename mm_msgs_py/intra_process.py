@@ -275,15 +275,16 @@ class IntraProcess:
     def _set_clocks(sources: list[Any], data: bytes) -> None:
         """What TimeSource does with a /clock message, once a sample for every node: the time
         as an rclpy Time, each clock's override set from its handle (``set_ros_time_override``
-        without its type check; the imports done once: this runs every period)."""
-        if not _ROS_TIME:
-            from rclpy.clock import ClockType
-            from rclpy.time import Time
-
-            _ROS_TIME.extend((Time, ClockType.ROS_TIME))
-        time_class, ros_time = _ROS_TIME
-        now = time_class(nanoseconds=clock_from_cdr(data), clock_type=ros_time)
-        point = now._time_handle
+        without its type check; this runs every period)."""
+        make_time, point_type, ros_time = _ROS_TIME or _ros_time()
+        ns = clock_from_cdr(data)
+        if point_type is not None and 0 <= ns < 2**63:
+            # Time(nanoseconds=ns, clock_type=ROS_TIME) without its argument checks (~1.7 us)
+            now = make_time(_TIME)
+            now._time_handle = point = point_type(ns, ros_time)
+        else:
+            now = _TIME(nanoseconds=ns, clock_type=ros_time)
+            point = now._time_handle
         for source, clocks in sources:
             source._last_time_set = now  # (what a clock attached later starts from)
             for clock in clocks:
@@ -292,8 +293,26 @@ class IntraProcess:
                     handle.set_ros_time_override(point)
 
 
+def _ros_time() -> list[Any]:
+    """(object.__new__, the time point type, ClockType.ROS_TIME) for ``_set_clocks``, found
+    once; the type is None (Time built as usual) unless rclpy's Time holds nothing but its
+    time point, as the rclpy this was written against does."""
+    global _TIME
+    from rclpy.clock import ClockType
+    from rclpy.time import Time
+
+    _TIME = Time
+    probe = Time(nanoseconds=1, clock_type=ClockType.ROS_TIME)
+    plain = list(vars(probe)) == ["_time_handle"] and type(probe).__init__ is Time.__init__
+    _ROS_TIME.extend(
+        (object.__new__, type(probe._time_handle) if plain else None, ClockType.ROS_TIME)
+    )
+    return _ROS_TIME
+
+
 _ACTIVE: list[IntraProcess] = []  # the bus nodes made now join (``enabled``)
-_ROS_TIME: list[Any] = []  # (rclpy.time.Time, ClockType.ROS_TIME), imported at first use
+_ROS_TIME: list[Any] = []  # what _set_clocks builds a Time with (_ros_time, at first use)
+_TIME: Any = None  # rclpy.time.Time, imported at first use
 
 
 @contextlib.contextmanager

@@ -24,6 +24,7 @@ The ROS message packages are imported lazily, so the dataclasses work without RO
 
 from __future__ import annotations
 
+import operator
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -169,6 +170,13 @@ class StateSignals(NamedTuple):
     values: tuple[float, ...]
 
 
+# GroundTruth._arrays() concatenated, as field indexes (20: the 0.0 appended for the unused
+# slots): position, velocity, effort
+_TRUTH_ARRAYS = operator.itemgetter(
+    *(1, 3, 5, 7, 13, 14, 15), *(2, 4, 6, 8, 20, 16, 17), *(11, 12, 9, 10, 20, 18, 19)
+)
+
+
 class GroundTruth(NamedTuple):
     """One sample of ``plant/ground_truth`` (see the module docstring for the layout)."""
 
@@ -202,9 +210,9 @@ class GroundTruth(NamedTuple):
         return msg
 
     def to_cdr(self, stamp_ns: int) -> bytes:
-        """The CDR bytes of ``to_msg()`` with the stamp ``stamp_ns`` (what the plant sends)."""
-        position, velocity, effort = self._arrays()
-        return GROUND_TRUTH_CDR.encode(stamp_ns, position + velocity + effort)
+        """The CDR bytes of ``to_msg()`` with the stamp ``stamp_ns`` (what the plant sends):
+        ``_arrays()`` concatenated, picked in one call (the plant sends one every period)."""
+        return GROUND_TRUTH_CDR.encode(stamp_ns, _TRUTH_ARRAYS((*self, 0.0)))
 
     def _arrays(self) -> tuple[list[float], list[float], list[float]]:
         """(position, velocity, effort) in the order of the module docstring's table."""

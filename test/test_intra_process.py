@@ -7,6 +7,7 @@ a lockstep graph gives the same physics on the bus as over the middleware.
 
 from __future__ import annotations
 
+import itertools
 import numpy as np
 import pytest
 
@@ -80,6 +81,44 @@ def test_a_drain_stops_after_its_budget_and_says_so_then_resumes_where_it_stoppe
     assert first > 10
     bus.resume()
     assert len(got) > first and got == [float(i) for i in range(len(got))]
+
+
+def test_a_tap_hears_what_a_delivery_would_in_the_same_order_until_it_ends():
+    bus = IntraProcess()
+    ping = intra_process.LocalPublisher(bus, FakePublisher("/ping"))
+    pong = intra_process.LocalPublisher(bus, FakePublisher("/pong"))
+    delivered: list[tuple[str, float]] = []  # what a callback subscription of both hears
+    log: list[tuple[int, object, bytes]] = []
+
+    def on_ping(data: bytes) -> None:
+        delivered.append(("ping", float64_from_cdr(data)))
+        if float64_from_cdr(data) < 50:
+            pong.publish(float64_cdr(float64_from_cdr(data) + 1))
+            pong.publish(float64_cdr(-1.0))  # two in one callback
+
+    def on_pong(data: bytes) -> None:
+        delivered.append(("pong", float64_from_cdr(data)))
+        if float64_from_cdr(data) >= 0:
+            ping.publish(float64_cdr(float64_from_cdr(data) + 1))
+
+    bus.subscribe(None, "/ping", on_ping)
+    bus.subscribe(None, "/pong", on_pong)
+    taps = [
+        bus.subscribe(None, t, lambda data: None, tap=(log, t[1:])) for t in ("/ping", "/pong")
+    ]
+    ping.publish(float64_cdr(0.0))
+    bus.flush()
+    heard = [(label, float64_from_cdr(data)) for _, label, data in log]
+    assert len(heard) == len(delivered) > 70 and heard == delivered  # the same sequence
+    assert all(a[0] <= b[0] for a, b in itertools.pairwise(log))  # times in order
+    assert len(bus.readers("/ping")) == 1  # (the callback subscription: its own list)
+    for tap in taps:
+        tap.end_tap()
+    ping.publish(float64_cdr(100.0))
+    bus.flush()
+    assert len(log) == len(heard) and delivered[-1] == ("ping", 100.0)
+    taps[0].destroy()  # (a tap that ended unsubscribes cleanly)
+    assert bus.taps("/ping") == [] and len(bus.readers("/ping")) == 1
 
 
 def test_the_middleware_gets_a_message_only_when_a_subscriber_outside_the_bus_listens():
