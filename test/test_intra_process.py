@@ -8,6 +8,7 @@ a lockstep graph gives the same physics on the bus as over the middleware.
 from __future__ import annotations
 
 import itertools
+
 import numpy as np
 import pytest
 
