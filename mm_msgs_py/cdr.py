@@ -106,8 +106,10 @@ class JointStateCdr:
         velocity, effort concatenated; ``self.size`` floats)."""
         sec, nanosec = divmod(stamp_ns, _NS)
         c0, c1, c2 = self._constants
-        n0, n1, _ = self.lengths
+        n0, n1, n2 = self.lengths
         v = values
+        if not n1 and not n2:  # positions only (a controller's ~/state, every period)
+            return self._struct.pack(CDR_LE, sec, nanosec, c0, *v, c1, c2)
         return self._struct.pack(
             CDR_LE, sec, nanosec, c0, *v[:n0], c1, *v[n0 : n0 + n1], c2, *v[n0 + n1 :]
         )

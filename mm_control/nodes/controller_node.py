@@ -404,7 +404,7 @@ class ControllerNode(Node):
             self.ignored_repeats += 1  # answered already (a re-send) or out of order
             return
         self._last_stamp = fb.stamp_ns
-        if self._max_age_ns and self._stale(fb.stamp_ns):
+        if self._max_age_ns and not self._sim_time and self._stale(fb.stamp_ns):
             return
         last = self._last_good
         # dt: since the sample the law last saw (the control period for the first one)
