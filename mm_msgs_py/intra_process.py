@@ -31,10 +31,10 @@ services starved); ``backlog`` then says so, the ``on_backlog`` callbacks are ca
 spinner ends its slice) and ``resume()`` goes on.
 
 A reader that only keeps what it hears (a recorder on sim time) can instead give
-``sample_subscription`` a ``log``: a list the publishers append ``(time_ns, label, data)`` to
-as they publish (the tuples ``poll`` reads), with no queue and no callback. Its entries are in
-publication order, which is the order the FIFO delivers in: such a reader hears the same
-sequence either way.
+``sample_subscription`` a ``tap`` = (log, label): the publishers append ``(time_ns, label,
+data)`` to the list ``log`` as they publish, with no queue entry and no callback. Those
+entries are in publication order, which is the order the FIFO delivers in: such a reader
+hears the same sequence either way.
 
 Outside ``enabled`` both functions give the plain rclpy publisher and raw subscription.
 """

@@ -367,8 +367,8 @@ class RecorderNode(Node):
         Order and log time. Each message carries its DDS reception time, made non-decreasing
         per topic (a reliable sample repaired by a re-send arrives after later ones, but is
         taken, and kept, in publication order); the batch is merged across topics by that
-        time (stable), so each topic keeps its order; a batch that came by callbacks only is
-        kept in the order they came, the order of reception (a bus's delivery order). The log
+        time (stable), so each topic keeps its order; a batch queued by callbacks or bus taps only
+        is kept in the order it came, the order of reception (a bus's delivery order). The log
         time is that reception time, or with ``use_sim_time`` the time of the last ``/clock``
         received before the message: what the node's clock read when the message arrived.
         """
@@ -376,7 +376,7 @@ class RecorderNode(Node):
             return 0
         batch = self._pending.copy()  # (the list stays: bus publishers append to it)
         self._pending.clear()
-        from_callbacks = len(batch)
+        queued = len(batch)  # (by callbacks or bus taps, in the order they came)
         received = self.received
         for topic, n in Counter(map(_TOPIC, batch)).items():
             if topic is not None:
@@ -402,7 +402,7 @@ class RecorderNode(Node):
                     batch.append((_received_ns(taken[1]), None, taken[0]))
         if not batch:
             return 0
-        if len(batch) > from_callbacks:  # taken ones too: merged by reception time
+        if len(batch) > queued:  # taken ones too: merged by reception time
             last = self._last_reception
             for i, (received_ns, topic, data) in enumerate(batch):
                 previous = last.get(topic, 0)
@@ -411,7 +411,7 @@ class RecorderNode(Node):
                 else:
                     last[topic] = received_ns
             batch.sort(key=_by_reception)
-        # (else the callbacks' order: the order of reception, a bus's delivery order)
+        # (else the order they came in: the order of reception, a bus's delivery order)
         sim_before = sim_ns = self._sim_ns
         sim_time, clock = self._use_sim_time, topics.CLOCK
         stamped = []
