@@ -1,7 +1,8 @@
 """Real-time benchmark: the graph as a user starts it, at 1 ms (or 2 ms), against its targets.
 
     python bench/bench_realtime.py [--seconds 60] [--period 0.001] [--stack]
-                                   [--floor-seconds 10] [--out DIR] [--domain-id 77]
+                                   [--floor-seconds 10] [--writer auto] [--out DIR]
+                                   [--domain-id 77]
 
 Starts ``mm_plant``, ``mm_planner``, both controllers and ``mm_recorder`` as separate
 processes with the shipped parameter files, as ``mm_arm up --realtime --record`` does
@@ -25,7 +26,8 @@ recorder last) and prints, from the bag and /proc:
   command is older than 1.5 periods, are printed next to it.)
 * the sample-to-command latency in periods (state log time - sample stamp) p50/p99/max;
 * CPU per period of each process: utime + stime from /proc/<pid>/stat between the plant's
-  start and the stop, divided by the periods in between;
+  start and the stop (with its children's: ``mm_stack``'s bag writer process), divided by the
+  periods in between;
 * watchdog trips (the plant's last timing status), supervisor trips (``~/safety``), and the
   max tracking error of each move (``mm_control.analysis.analyze``);
 * PASS / MISS against the targets: >= 99.9 % periods answered, no watchdog trip, no
@@ -68,13 +70,20 @@ TARGET_MOVE_DEG = 0.5
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process [s] (0 if it is gone)."""
+def cpu_seconds(pid: int, children: bool = True) -> float:
+    """utime + stime of a process [s] (0 if it is gone), with its live children's: a recorder
+    that shares its process with the graph has a bag writer process of its own."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        kids = [
+            int(kid)
+            for task in Path(f"/proc/{pid}/task").iterdir()
+            for kid in (task / "children").read_text().split()
+        ]
     except OSError:
         return 0.0
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+    own = (int(fields[11]) + int(fields[12])) / CLK_TCK
+    return own + sum(cpu_seconds(kid) for kid in kids) if children else own
 
 
 def answered(s: np.ndarray, arrival: np.ndarray, last: int) -> np.ndarray:
@@ -206,7 +215,7 @@ def run_floor(period: float, seconds: float, out: Path) -> dict[str, Any]:
 
 
 # --- the graph -----------------------------------------------------------------------------
-def stack_command(period: float, bag: Path) -> list[str]:
+def stack_command(period: float, bag: Path, writer: str = "auto") -> list[str]:
     """``mm_stack`` (one process, every node) with the same parameters; SystemExit if it is
     not there yet."""
     if importlib.util.find_spec("mm_control.runs.stack") is None:
@@ -244,6 +253,7 @@ def stack_command(period: float, bag: Path) -> list[str]:
             c: {"control_period": period, "max_feedback_age": 0.02, "state_decimation": 1}
             for c in (bringup.TRACKING, bringup.BALANCING)
         },
+        bringup.RECORDER: {"writer": writer},
     }
     for node, values in params.items():
         args += [
@@ -252,9 +262,11 @@ def stack_command(period: float, bag: Path) -> list[str]:
     return args
 
 
-def start_graph(period: float, bag: Path, out: Path, stack: bool) -> list[bringup.NodeProcess]:
+def start_graph(
+    period: float, bag: Path, out: Path, stack: bool, writer: str = "auto"
+) -> list[bringup.NodeProcess]:
     if stack:
-        return [bringup.spawn("mm_stack", stack_command(period, bag), out)]
+        return [bringup.spawn("mm_stack", stack_command(period, bag, writer), out)]
     procs = []
     for name in (
         bringup.RECORDER,
@@ -266,6 +278,8 @@ def start_graph(period: float, bag: Path, out: Path, stack: bool) -> list[bringu
         extra = {"control_period": period} if name in bringup.SHIPPED else {}
         if name in (bringup.TRACKING, bringup.BALANCING):
             extra["state_decimation"] = 1  # every answer's state: the late measure needs them
+        if name == bringup.RECORDER:
+            extra["writer"] = writer
         ros = bringup.node_args(name, realtime=True, record=bag, extra=extra)
         procs.append(bringup.spawn(name, [sys.executable, "-m", bringup.MODULES[name], *ros], out))
     return procs
@@ -329,7 +343,7 @@ def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> di
         executor.add_node(node)
         t0 = time.monotonic()
         cpu0 = {p.name: cpu_seconds(p.proc.pid) for p in procs}
-        cpu0["bench driver"] = cpu_seconds(os.getpid())
+        cpu0["bench driver"] = cpu_seconds(os.getpid(), children=False)
         failures: list[str] = []
         for at, kind, value in [*events, (seconds, "end", 0.0)]:
             while time.monotonic() - t0 < at:
@@ -348,7 +362,7 @@ def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> di
                     failures.append(f"payload_mass {value} kg not set")
         wall = time.monotonic() - t0
         cpu = {p.name: cpu_seconds(p.proc.pid) for p in procs}
-        cpu["bench driver"] = cpu_seconds(os.getpid())
+        cpu["bench driver"] = cpu_seconds(os.getpid(), children=False)
         periods = wall / period
         executor.remove_node(node)
         executor.shutdown()
@@ -406,6 +420,12 @@ def main() -> int:
     ap.add_argument("--period", type=float, default=0.001, help="control period [s]")
     ap.add_argument("--stack", action="store_true", help="one mm_stack process instead of five")
     ap.add_argument("--floor-seconds", type=float, default=10.0, help="0 = no floor")
+    ap.add_argument(
+        "--writer",
+        choices=("auto", "own_process", "this_process"),
+        default="auto",
+        help="the recorder's writer parameter (who writes the bag)",
+    )
     ap.add_argument("--out", type=Path, help="bag and logs (default: a new temp dir)")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS_DOMAIN_ID")
     ap.add_argument("--role", help=argparse.SUPPRESS)
@@ -425,13 +445,14 @@ def main() -> int:
         return 2
     load0 = os.getloadavg()
     what = "1 mm_stack process" if args.stack else "5 processes"
+    what += f", recorder writer {args.writer}"
     print(
         f"bench_realtime: T = {args.period * 1e3:g} ms, {args.seconds:g} s, {what}, "
         f"ROS_DOMAIN_ID {args.domain_id}, out {out}; load {load0[0]:.2f} {load0[1]:.2f}",
         flush=True,
     )
     floor = run_floor(args.period, args.floor_seconds, out) if args.floor_seconds > 0 else None
-    procs = start_graph(args.period, bag, out, args.stack)
+    procs = start_graph(args.period, bag, out, args.stack, args.writer)
     interrupted = False
     try:
         drove = drive(procs, args.seconds, args.period)

@@ -37,10 +37,17 @@ with ``python -m mm_control.bags.repair BAG``. SIGINT/SIGTERM close the bag norm
 (``destroy_node`` takes what is waiting, then closes it). ``received`` / ``written`` hold
 per-topic counts; they are logged at close.
 
+Who writes. The log times, the canonical order and the MCAP records are ``BagSink``'s
+(``mm_control.bags.sink``); ``writer`` says where it runs: ``this_process``, or
+``own_process`` (``mm_control.bags.sink_process``: each poll's batch is pickled into a pipe
+to a bag writer process; the same bytes), ``auto`` (default) = ``own_process`` when the node
+is made on an intra-process bus and records on sim time (a lockstep graph in one process:
+``LockstepGraph``, ``mm_arm run``, ``mm_stack`` in lockstep), else ``this_process``.
+
 Parameters: ``output`` (bag directory, must not exist; default
 ``results/recording_YYYYmmdd_HHMMSS``), ``topics``, ``topic_regex``, ``queue_depth``,
 ``chunk_bytes``, ``chunk_period`` [s wall], ``poll_period`` [s wall], ``discovery_period``
-[s wall], ``use_sim_time``.
+[s wall], ``writer``, ``use_sim_time``.
 """
 
 from __future__ import annotations
@@ -48,7 +55,6 @@ from __future__ import annotations
 import functools
 import operator
 import re
-import struct
 import sys
 import time
 from collections import Counter
@@ -63,16 +69,17 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from mm_control.bags.sink import BagSink, last_clock_ns
+from mm_control.bags.sink_process import SinkProcess
 from mm_control.bags.writer import (
     DEFAULT_CHUNK_BYTES,
     DEFAULT_CHUNK_PERIOD,
-    BagWriter,
     kilted_typestore,
     msgdef_and_hash,
     qos_from_rclpy,
 )
 from mm_msgs_py import topics
-from mm_msgs_py.intra_process import LocalSubscription, sample_subscription
+from mm_msgs_py.intra_process import LocalSubscription, active_bus, sample_subscription
 from mm_msgs_py.node_runtime import run_node
 from mm_msgs_py.parameters import INT64_MAX, declare, finish_parameters
 from mm_msgs_py.qos import qos_for
@@ -81,8 +88,13 @@ from mm_msgs_py.validation import ParameterError
 DEFAULT_QUEUE_DEPTH = 5000
 DEFAULT_POLL_PERIOD = 0.01  # s wall
 DEFAULT_RESULTS_DIR = "results"
-_CLOCK_LE = struct.Struct("<iI")
-_CLOCK_BE = struct.Struct(">iI")
+# Where the bag is written: ``auto`` = by a writer process of its own when the recorder shares
+# its process with a lockstep graph (an intra-process bus and sim time: the graph runs as fast
+# as one core allows, and the writer takes the other), else by the recorder's own process: one
+# of its own already, or in real time, where each message written as it comes spreads the work
+# over the period (a writer process measured more late plant ticks in mm_stack: 0.24-0.79 %
+# against 0.12-0.21 %).
+WRITERS = ("auto", "own_process", "this_process")
 
 
 class _PolledGroup(CallbackGroup):
@@ -110,17 +122,8 @@ def _received_ns(info: Any) -> int:
     return int(ns) if ns else time.time_ns()
 
 
-_by_reception = operator.itemgetter(0)  # (log time, topic, data) -> log time
-_by_time_and_topic = operator.itemgetter(0, 1)  # -> (log time, topic): canonical order
+_by_reception = operator.itemgetter(0)  # (reception time, topic, data) -> reception time
 _TOPIC = operator.itemgetter(1)
-
-
-def _clock_ns(data: bytes, default: int) -> int:
-    """rosgraph_msgs/Clock CDR bytes -> its time [ns] (``default`` if it cannot be read)."""
-    if len(data) < 12:
-        return default
-    sec, nanosec = (_CLOCK_LE if data[1] == 1 else _CLOCK_BE).unpack_from(data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def default_output(now: float | None = None) -> str:
@@ -160,6 +163,13 @@ class RecorderNode(Node):
         poll_period = p(
             "poll_period", DEFAULT_POLL_PERIOD, "take waiting messages every [s wall]", *period
         )
+        writer = p(
+            "writer",
+            "auto",
+            "who writes the bag: own_process (a writer process), this_process, or auto "
+            "(own_process when the recorder shares its process with a lockstep graph)",
+            constraints=" | ".join(WRITERS),
+        )
         if not isinstance(self.queue_depth, int) or self.queue_depth < 1:
             raise ParameterError(f"queue_depth = {self.queue_depth!r} must be an integer >= 1")
         if not isinstance(chunk_bytes, int) or chunk_bytes < 1:
@@ -171,6 +181,8 @@ class RecorderNode(Node):
         ):
             if not isinstance(value, (int, float)) or not value > 0:
                 raise ParameterError(f"{pname} = {value!r} s must be a number > 0")
+        if writer not in WRITERS:
+            raise ParameterError(f"writer = {writer!r} must be one of {', '.join(WRITERS)}")
         try:
             self._regex = re.compile(regex) if regex else None
         except re.error as err:
@@ -185,22 +197,29 @@ class RecorderNode(Node):
         self.output = Path(output or default_output())
         if self.output.exists():
             raise ParameterError(f"output = {str(self.output)!r} exists already; give a new path")
-        self.bag = BagWriter(self.output, chunk_bytes=chunk_bytes, chunk_period=chunk_period)
-        self.received: dict[str, int] = {}
-        self._types: dict[str, str] = {}
-        self._offered: dict[str, list[Any]] = {}
-        self._unknown_types: set[str] = set()
-        self._recorded_subs: dict[str, Any] = {}
-        self._pending: list[tuple[int, str | None, bytes]] = []
-        self._held: list[tuple[int, str, bytes]] = []  # sim time: the instant not yet complete
-        self._polled_group = _PolledGroup()
-        self._closed = False
-        self.finished = False  # run_node spins until shutdown
         # Log time: the DDS reception time, or with use_sim_time the time of the last /clock
         # received before the message (what the node's clock said when it arrived).
         self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._sim_ns = 0
-        self._last_reception: dict[str | None, int] = {}
+        shares_lockstep = active_bus() is not None and self._use_sim_time
+        own = writer == "own_process" or (writer == "auto" and shares_lockstep)
+        self.writer = "own_process" if own else "this_process"
+        self.bag: BagSink | SinkProcess = (SinkProcess if own else BagSink)(
+            self.output,
+            use_sim_time=self._use_sim_time,
+            chunk_bytes=chunk_bytes,
+            chunk_period=chunk_period,
+        )
+        self.received: dict[str, int] = {}
+        self._types: dict[str, str] = {}
+        self._announced: set[str] = set()  # topics the bag has their QoS of (or has them)
+        self._unknown_types: set[str] = set()
+        self._recorded_subs: dict[str, Any] = {}
+        self._pending: list[tuple[int, str | None, bytes]] = []
+        self._polled_group = _PolledGroup()
+        self._closed = False
+        self.finished = False  # run_node spins until shutdown
+        self._sim_ns = 0  # the node's clock, with sim time
+        self._last_reception: dict[str | None, int] = {}  # (DDS-taken ones, merged)
 
         for resolved in sorted(self._graph):
             if self._wanted(resolved):
@@ -294,6 +313,7 @@ class RecorderNode(Node):
             self.get_logger().warning(f"not recording {resolved}: cannot import {msgtype}")
             return
         self._types[resolved] = msgtype
+        self.bag.declare(resolved, msgtype)
         self.received[resolved] = 0
         self._recorded_subs[resolved] = self._create_polled_subscription(
             msg_class, resolved, self._subscription_qos(resolved)
@@ -318,24 +338,24 @@ class RecorderNode(Node):
 
         Message-only (no MessageInfo: rclpy's EventsExecutor fails on raw subscriptions with
         a MessageInfo callback), so the reception time is the time of the call. On the wall
-        clock (no sim time) the message is written at once: a poll of a 10 ms batch of a
-        1 kHz graph took 0.5-2.7 ms in one go, late enough to delay the plant's next tick in
-        ``mm_stack``; a few us a message, spread over the period, do not.
+        clock (no sim time), when this process writes the bag, the message is written at once:
+        a poll of a 10 ms batch of a 1 kHz graph took 0.5-2.7 ms in one go, late enough to
+        delay the plant's next tick in ``mm_stack``; a few us a message, spread over the
+        period, do not. A writer process gets it with the next poll's batch.
         """
-        if topic is None or self._use_sim_time or self._closed:
+        if topic is None or self._use_sim_time or self._closed or self.bag.batched:
             self._pending.append((time.time_ns(), topic, data))  # (poll counts it)
             return
         self.received[topic] += 1
-        now = time.time_ns()
-        previous = self._last_reception.get(topic, 0)
-        if now < previous:  # (per topic, log times never decrease)
-            now = previous
-        else:
-            self._last_reception[topic] = now
-        if not self.bag.has_topic(topic):
-            offered = self._discovered_qos(topic) or self._offered.get(topic, [])
-            self.bag.add_topic(topic, self._types[topic], offered)
-        self.bag.write(topic, now, data)
+        if topic not in self._announced:
+            self._announce(topic, add_now=True)
+        self.bag.write_now(topic, time.time_ns(), data)
+
+    def _announce(self, topic: str, add_now: bool) -> None:
+        """The bag gets the QoS profiles ``topic``'s publishers offer now (with its first
+        message: the ones last discovered if none is seen now), and the topic if ``add_now``."""
+        self.bag.declare(topic, self._types[topic], self._discovered_qos(topic), add_now)
+        self._announced.add(topic)
 
     def _discover(self) -> None:
         """Subscribe newly seen matching topics; cache the QoS offered on topics not in the bag."""
@@ -350,19 +370,21 @@ class RecorderNode(Node):
                         )
                     self._subscribe(name, types[0])
         for name in self._recorded_subs:
-            if not self.bag.has_topic(name):
+            if name not in self._announced:
                 offered = self._discovered_qos(name)
                 if offered and self._use_sim_time:  # (added in log-time order: the same file)
-                    self._offered[name] = offered
+                    self.bag.declare(name, self._types[name], offered)
                 elif offered:  # now, not at its first message (~1-4 ms: a late tick in a stack)
-                    self.bag.add_topic(name, self._types[name], offered)
+                    self.bag.declare(name, self._types[name], offered, add_now=True)
+                    self._announced.add(name)
 
     def _discovered_qos(self, resolved: str) -> list[Any]:
         return [qos_from_rclpy(i.qos_profile) for i in self.get_publishers_info_by_topic(resolved)]
 
     # --- messages --------------------------------------------------------------------------
     def poll(self) -> int:
-        """Take every message waiting on the recorded topics and write it; returns how many.
+        """Take every message waiting on the recorded topics and hand it to the bag's writer
+        (``mm_control.bags.sink``: log times and order); returns how many it took.
 
         Order and log time. Each message carries its DDS reception time, made non-decreasing
         per topic (a reliable sample repaired by a re-send arrives after later ones, but is
@@ -412,47 +434,16 @@ class RecorderNode(Node):
                     last[topic] = received_ns
             batch.sort(key=_by_reception)
         # (else the order they came in: the order of reception, a bus's delivery order)
-        sim_before = sim_ns = self._sim_ns
-        sim_time, clock = self._use_sim_time, topics.CLOCK
-        stamped = []
-        append = stamped.append
-        for received_ns, topic, data in batch:
-            if topic is None or topic == clock:
-                sim_ns = _clock_ns(data, sim_ns)
-                if topic is None:
-                    continue
-            append((sim_ns if sim_time else received_ns, topic, data))
-        self._sim_ns = sim_ns
-        if self._use_sim_time and self._sim_ns != sim_before:
-            self.get_clock().set_ros_time_override(Time(nanoseconds=self._sim_ns))
-        return self._write(stamped, final=False)
-
-    def _write(self, stamped: list[tuple[int, str, bytes]], final: bool) -> int:
-        """Write messages in a canonical order.
-
-        With sim time, the messages of one instant (log time) arrive in an order that depends
-        on which node the executor served first; they are held until a newer ``/clock`` shows
-        the instant is complete, then written sorted by (log time, topic), each topic in its
-        own order (a stable sort). So the same run gives the same file, byte for byte.
-        """
         if self._use_sim_time:
-            held = self._held + stamped if self._held else stamped
-            if final:
-                ready, self._held = held, []
-            else:
-                cut = self._sim_ns
-                ready = [m for m in held if m[0] < cut]
-                self._held = [m for m in held if m[0] >= cut] if len(ready) < len(held) else []
-            ready.sort(key=_by_time_and_topic)
-        else:
-            ready = stamped
-        bag = self.bag
-        for topic in dict.fromkeys(map(_TOPIC, ready)):  # (first seen first: the same ids)
-            if not bag.has_topic(topic):
-                offered = self._discovered_qos(topic) or self._offered.get(topic, [])
-                bag.add_topic(topic, self._types[topic], offered)
-        bag.write_many(ready)
-        return len(ready)
+            sim_ns = last_clock_ns(batch, self._sim_ns)
+            if sim_ns != self._sim_ns:
+                self._sim_ns = sim_ns
+                self.get_clock().set_ros_time_override(Time(nanoseconds=sim_ns))
+        new = set(map(_TOPIC, batch)) - self._announced
+        new.discard(None)  # type: ignore[arg-type]  # (a /clock for the clock only)
+        for topic in sorted(new):  # (with sim time, in the bag at its first message)
+            self._announce(topic, add_now=not self._use_sim_time)
+        return self.bag.take(batch)  # type: ignore[arg-type]
 
     def pump(self) -> int:
         """What the node's timers do, for an in-process runner that calls this instead of
@@ -487,22 +478,19 @@ class RecorderNode(Node):
             self.poll()  # what arrived since the last poll
         except Exception as err:  # e.g. handles gone after shutdown
             print(f"[WARN] [{self.get_name()}]: last poll failed ({err!r})", file=sys.stderr)
-        self._write([], final=True)  # the last instant, held until now
         self._closed = True
         for sub in (*self._recorded_subs.values(), self._clock_sub):
             if isinstance(sub, LocalSubscription):
                 sub.end_tap()  # (nothing is appended to _pending from now on)
-        for topic, msgtype in self._types.items():
-            if not self.bag.has_topic(topic):
-                self.bag.add_topic(topic, msgtype, self._offered.get(topic, []))
-        self.bag.close()
+        # (the last instant, held until now; the silent topics, empty)
+        counts = self.bag.close()
         written = self.written
         lines = [
             f"  {t}: received {self.received[t]}, written {written[t]}" for t in sorted(written)
         ]
         text = (
-            f"mm_recorder: closed {self.output} ({self.bag.message_count} messages, "
-            f"{self.bag.chunks_written} chunks)\n" + "\n".join(lines)
+            f"mm_recorder: closed {self.output} ({counts['messages']} messages, "
+            f"{counts['chunks']} chunks)\n" + "\n".join(lines)
         )
         if self.context.ok():
             self.get_logger().info(text)

@@ -168,9 +168,9 @@ class BackgroundFile:
 
     _FLUSH = object()
 
-    def __init__(self, raw: Any) -> None:
+    def __init__(self, raw: Any, position: int | None = None) -> None:
         self._raw = raw
-        self._position = raw.tell()
+        self._position = raw.tell() if position is None else position  # (a pipe has no tell)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="mm_bag_file", daemon=True)
