@@ -103,8 +103,12 @@ class SinkProcess:
         self._reader.start()
         self._error: str | None = None
         self._final: dict[str, Any] | None = None
-        self._send(("open", str(path), bool(use_sim_time), options))
-        self.mcap_path = Path(self._reply("opened"))
+        try:
+            self._send(("open", str(path), bool(use_sim_time), options))
+            self.mcap_path = Path(self._reply("opened"))
+        except BagWriterProcessError:
+            self._end_process()  # (no zombie left behind a refused bag)
+            raise
 
     # --- the pipe ------------------------------------------------------------------------
     def _send(self, obj: Any) -> None:
@@ -192,14 +196,18 @@ class SinkProcess:
             self._send(("close",))
             self._final = self._reply("closed")
         finally:
-            with contextlib.suppress(OSError):  # (a writer that failed: its error is raised)
-                self._pipe.close()
-            try:
-                self._proc.wait(timeout=REPLY_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+            self._end_process()
         return self._final
+
+    def _end_process(self) -> None:
+        """Close the pipe (the writer's end of input) and wait for the writer to exit."""
+        with contextlib.suppress(OSError):  # (a writer that failed: its error is raised)
+            self._pipe.close()
+        try:
+            self._proc.wait(timeout=REPLY_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
 
 
 # --- the writer process -----------------------------------------------------------------
