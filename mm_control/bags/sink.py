@@ -91,9 +91,6 @@ class BagSink:
         if add_now and not self.bag.has_topic(topic):
             self.bag.add_topic(topic, msgtype, self._offered.get(topic, []))
 
-    def has_topic(self, topic: str) -> bool:
-        return self.bag.has_topic(topic)
-
     # --- messages ----------------------------------------------------------------------
     def take(self, batch: list[Received]) -> int:
         """Give each message of ``batch`` (in the order it arrived) its log time and write
