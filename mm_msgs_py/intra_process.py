@@ -276,11 +276,11 @@ class IntraProcess:
         """What TimeSource does with a /clock message, once a sample for every node: the time
         as an rclpy Time, each clock's override set from its handle (``set_ros_time_override``
         without its type check; this runs every period)."""
-        make_time, point_type, ros_time = _ROS_TIME or _ros_time()
+        point_type, ros_time = _ROS_TIME or _ros_time()
         ns = clock_from_cdr(data)
         if point_type is not None and 0 <= ns < 2**63:
             # Time(nanoseconds=ns, clock_type=ROS_TIME) without its argument checks (~1.7 us)
-            now = make_time(_TIME)
+            now = object.__new__(_TIME)
             now._time_handle = point = point_type(ns, ros_time)
         else:
             now = _TIME(nanoseconds=ns, clock_type=ros_time)
@@ -294,9 +294,9 @@ class IntraProcess:
 
 
 def _ros_time() -> list[Any]:
-    """(object.__new__, the time point type, ClockType.ROS_TIME) for ``_set_clocks``, found
-    once; the type is None (Time built as usual) unless rclpy's Time holds nothing but its
-    time point, as the rclpy this was written against does."""
+    """(the time point type, ClockType.ROS_TIME) for ``_set_clocks``, found once; the type
+    is None (Time built as usual) unless rclpy's Time holds nothing but its time point, as
+    the rclpy this was written against does."""
     global _TIME
     from rclpy.clock import ClockType
     from rclpy.time import Time
@@ -304,9 +304,7 @@ def _ros_time() -> list[Any]:
     _TIME = Time
     probe = Time(nanoseconds=1, clock_type=ClockType.ROS_TIME)
     plain = list(vars(probe)) == ["_time_handle"] and type(probe).__init__ is Time.__init__
-    _ROS_TIME.extend(
-        (object.__new__, type(probe._time_handle) if plain else None, ClockType.ROS_TIME)
-    )
+    _ROS_TIME.extend((type(probe._time_handle) if plain else None, ClockType.ROS_TIME))
     return _ROS_TIME
 
 

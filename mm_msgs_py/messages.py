@@ -28,6 +28,7 @@ import operator
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any, NamedTuple
 
 from mm_msgs_py.cdr import JointStateCdr, aligned, diagnostic_array_cdr
@@ -170,13 +171,6 @@ class StateSignals(NamedTuple):
     values: tuple[float, ...]
 
 
-# GroundTruth._arrays() concatenated, as field indexes (20: the 0.0 appended for the unused
-# slots): position, velocity, effort
-_TRUTH_ARRAYS = operator.itemgetter(
-    *(1, 3, 5, 7, 13, 14, 15), *(2, 4, 6, 8, 20, 16, 17), *(11, 12, 9, 10, 20, 18, 19)
-)
-
-
 class GroundTruth(NamedTuple):
     """One sample of ``plant/ground_truth`` (see the module docstring for the layout)."""
 
@@ -271,6 +265,16 @@ class GroundTruth(NamedTuple):
             micro_current_limit=e[5],
             macro_current_limit=e[6],
         )
+
+
+# ``GroundTruth._arrays()`` concatenated (position, velocity, effort) as one itemgetter over
+# the fields and a trailing 0.0 (its unused slots), found from ``_arrays`` itself: each field of
+# a probe holds its index + 1, so a 0.0 in the result is an unused slot.
+_PROBE = GroundTruth(*range(1, len(GroundTruth._fields) + 1))
+_TRUTH_ARRAYS = operator.itemgetter(
+    *(int(v) - 1 if v else len(GroundTruth._fields) for v in chain(*_PROBE._arrays()))
+)
+del _PROBE
 
 
 def _duration_to_s(d: Any) -> float:

@@ -69,7 +69,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mm_control.bags.sink import BagSink, last_clock_ns
+from mm_control.bags.sink import BagSink, last_clock_ns, make_non_decreasing
 from mm_control.bags.sink_process import SinkProcess
 from mm_control.bags.writer import (
     DEFAULT_CHUNK_BYTES,
@@ -77,6 +77,7 @@ from mm_control.bags.writer import (
     kilted_typestore,
     msgdef_and_hash,
     qos_from_rclpy,
+    topic_of,
 )
 from mm_msgs_py import topics
 from mm_msgs_py.intra_process import LocalSubscription, active_bus, sample_subscription
@@ -123,7 +124,6 @@ def _received_ns(info: Any) -> int:
 
 
 _by_reception = operator.itemgetter(0)  # (reception time, topic, data) -> reception time
-_TOPIC = operator.itemgetter(1)
 
 
 def default_output(now: float | None = None) -> str:
@@ -400,7 +400,7 @@ class RecorderNode(Node):
         self._pending.clear()
         queued = len(batch)  # (by callbacks or bus taps, in the order they came)
         received = self.received
-        for topic, n in Counter(map(_TOPIC, batch)).items():
+        for topic, n in Counter(map(topic_of, batch)).items():
             if topic is not None:
                 received[topic] += n
         for topic, sub in () if self.messages_by_callback else self._recorded_subs.items():
@@ -425,13 +425,7 @@ class RecorderNode(Node):
         if not batch:
             return 0
         if len(batch) > queued:  # taken ones too: merged by reception time
-            last = self._last_reception
-            for i, (received_ns, topic, data) in enumerate(batch):
-                previous = last.get(topic, 0)
-                if received_ns < previous:
-                    batch[i] = (previous, topic, data)
-                else:
-                    last[topic] = received_ns
+            make_non_decreasing(batch, self._last_reception)
             batch.sort(key=_by_reception)
         # (else the order they came in: the order of reception, a bus's delivery order)
         if self._use_sim_time:
@@ -439,7 +433,7 @@ class RecorderNode(Node):
             if sim_ns != self._sim_ns:
                 self._sim_ns = sim_ns
                 self.get_clock().set_ros_time_override(Time(nanoseconds=sim_ns))
-        new = set(map(_TOPIC, batch)) - self._announced
+        new = set(map(topic_of, batch)) - self._announced
         new.discard(None)  # type: ignore[arg-type]  # (a /clock for the clock only)
         for topic in sorted(new):  # (with sim time, in the bag at its first message)
             self._announce(topic, add_now=not self._use_sim_time)

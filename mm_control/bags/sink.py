@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mm_control.bags.writer import DEFAULT_CHUNK_BYTES, DEFAULT_CHUNK_PERIOD, BagWriter
+from mm_control.bags.writer import DEFAULT_CHUNK_BYTES, DEFAULT_CHUNK_PERIOD, BagWriter, topic_of
 from mm_msgs_py import topics
 
 Received = tuple[int, "str | None", bytes]  # (reception time [ns], topic or None, CDR data)
@@ -36,7 +36,6 @@ Stamped = tuple[int, str, bytes]  # (log time [ns], topic, CDR data)
 _CLOCK_LE = struct.Struct("<iI")
 _CLOCK_BE = struct.Struct(">iI")
 _by_time_and_topic = operator.itemgetter(0, 1)  # (log time, topic, data) -> canonical order
-_TOPIC = operator.itemgetter(1)
 
 
 def clock_ns(data: bytes, default: int) -> int:
@@ -45,6 +44,18 @@ def clock_ns(data: bytes, default: int) -> int:
         return default
     sec, nanosec = (_CLOCK_LE if data[1] == 1 else _CLOCK_BE).unpack_from(data, 4)
     return sec * 1_000_000_000 + nanosec
+
+
+def make_non_decreasing(batch: list[Received], last: dict[str | None, int]) -> None:
+    """In place, per topic: a reception time earlier than the topic's previous one is raised
+    to it (a reliable sample repaired by a re-send arrives after later ones, but keeps its
+    place); ``last`` holds each topic's latest and is kept up to date."""
+    for i, (received_ns, topic, data) in enumerate(batch):
+        previous = last.get(topic, 0)
+        if received_ns < previous:
+            batch[i] = (previous, topic, data)
+        else:
+            last[topic] = received_ns
 
 
 def last_clock_ns(batch: Sequence[Received], default: int) -> int:
@@ -109,17 +120,8 @@ class BagSink:
                 append((sim_ns, topic, data))
             self._sim_ns = sim_ns
         else:
-            last = self._last_reception
-            stamped = []
-            for received_ns, topic, data in batch:
-                if topic is None:
-                    continue
-                previous = last.get(topic, 0)
-                if received_ns < previous:
-                    received_ns = previous
-                else:
-                    last[topic] = received_ns
-                stamped.append((received_ns, topic, data))
+            make_non_decreasing(batch, self._last_reception)
+            stamped = [m for m in batch if m[1] is not None]  # type: ignore[misc]
         return self._write(stamped, final=False)
 
     def write_now(self, topic: str, received_ns: int, data: bytes) -> None:
@@ -150,7 +152,7 @@ class BagSink:
         else:
             ready = stamped
         bag = self.bag
-        for topic in dict.fromkeys(map(_TOPIC, ready)):  # (first seen first: the same ids)
+        for topic in dict.fromkeys(map(topic_of, ready)):  # (first seen first: the same ids)
             if not bag.has_topic(topic):
                 bag.add_topic(topic, self._types[topic], self._offered.get(topic, []))
         bag.write_many(ready)

@@ -153,7 +153,7 @@ _CHUNK_HEAD = struct.Struct("<QQQII")
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")
 _CHANNEL_OFFSET = struct.Struct("<HQ")
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
-_TOPIC = operator.itemgetter(1)  # (log time, topic, data) -> topic
+topic_of = operator.itemgetter(1)  # (time, topic, data) -> topic: a message's topic
 
 
 class BackgroundFile:
@@ -440,7 +440,7 @@ class BagWriter:
         except KeyError as err:  # (what rosbags' Writer.write checks)
             raise ValueError(f"{self.path}: topic {err.args[0]!r} is not in the bag") from None
         storage.write_many(records)  # type: ignore[union-attr]
-        for topic, n in Counter(map(_TOPIC, messages)).items():
+        for topic, n in Counter(map(topic_of, messages)).items():
             written[topic] += n
             counts[cids[topic]] += n
         self.maybe_flush()

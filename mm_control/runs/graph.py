@@ -154,8 +154,7 @@ class LockstepGraph:
         self._resets = sorted(scenario.resets)
         self._expected_plans = 1  # the planner's hold plan, made on the first feedback
         self._settled_on: Any = object()  # the planner's plan the controllers were seen with
-        self._truth: list[tuple[float, ...]] = []  # the plant's truth_sample per sample
-        self._truth_steps: list[int] = []  # its step index
+        self._truth: list[tuple[int, tuple[float, ...]]] = []  # (step, the plant's truth_sample)
         self._tracking_rows: dict[int, tuple[float, float, float, float]] = {}
         self._state_index: list[int] | None = None
         self.plant.on_sample = self._on_sample
@@ -202,8 +201,7 @@ class LockstepGraph:
             if topics.BALANCING_RESET_SUPERVISOR in services:
                 self.balancing.reset_supervisor()
         # (the plant's true numbers, turned into GroundTruth columns at the end: truth_columns)
-        self._truth_steps.append(plant.step_index)
-        self._truth.append(plant.truth_sample)
+        self._truth.append((plant.step_index, plant.truth_sample))
         # What the controllers said about the previous sample: the tracking ~/state and both
         # commands as sent (0 V when a supervisor zeroed them, not the law's last output).
         state = self.tracking.last_state
@@ -301,9 +299,9 @@ class LockstepGraph:
     def _result(self) -> ClosedLoopResult:
         period_ns = self.plant.plant.period_ns
         rows = self._tracking_rows
-        kept = [i for i, k in enumerate(self._truth_steps) if k * period_ns in rows]
-        g = self.plant.plant.truth_columns(np.array([self._truth[i] for i in kept]))
-        stamps = np.array([self._truth_steps[i] * period_ns for i in kept])
+        kept = [(k, row) for k, row in self._truth if k * period_ns in rows]
+        g = self.plant.plant.truth_columns(np.array([row for _, row in kept]))
+        stamps = np.array([k * period_ns for k, _ in kept])
         trk = np.array([rows[int(ns)] for ns in stamps])
         p = self.plant.params
         lk = p.link
