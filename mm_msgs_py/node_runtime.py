@@ -11,6 +11,7 @@ and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_clean
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import gc
 import inspect
 import json
@@ -232,7 +233,10 @@ class ShutdownGuard:
     daemon thread watches the context; once it is down, and the process still runs ``grace``
     s later, the thread prints every thread's stack (to find the cause) and exits with
     ``EXIT_OK``: the signal asked for the stop. Should the thread itself not get to run (the
-    GIL held by a stuck call), faulthandler ends the process 3 s later with code 1.
+    GIL held by a stuck call: a restarted controller once hung so under a CPU hog, and this
+    thread printed nothing), ``run_nodes`` has armed faulthandler's own timer as its teardown
+    began, which needs no GIL: it prints the stacks and ends the process ``grace`` + 3 s in,
+    with code 1.
     """
 
     def __init__(self, context: Any, grace: float) -> None:
@@ -298,6 +302,7 @@ def run_nodes(
     executor = None
     segments: set = set()
     code = EXIT_OK
+    grace = SHUTDOWN_GRACE
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except Exception as err:  # rcl could not parse the command line: nothing has started
@@ -319,7 +324,8 @@ def run_nodes(
             for node in nodes:
                 bus.follow_clock(node)
         recorder = any(getattr(n, "polls_subscriptions", False) for n in nodes)
-        ShutdownGuard(nodes[0].context, RECORDER_SHUTDOWN_GRACE if recorder else SHUTDOWN_GRACE)
+        grace = RECORDER_SHUTDOWN_GRACE if recorder else SHUTDOWN_GRACE
+        ShutdownGuard(nodes[0].context, grace)
         # What exists now lives as long as the nodes: keep it out of the collector's way (full
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
         gc.collect()
@@ -341,6 +347,9 @@ def run_nodes(
             raise
         code = EXIT_OK
     finally:
+        # (ShutdownGuard's last resort: a teardown stuck with the GIL held still ends, stacks
+        # printed; a C thread's timer, cancelled once the teardown is done)
+        faulthandler.dump_traceback_later(grace + 3.0, exit=True)
         segments = mapped_segments()  # before shutdown unmaps them
         counts: dict[str, int] = {}
         for node in nodes:
@@ -356,4 +365,5 @@ def run_nodes(
             node.destroy_node()
         rclpy.try_shutdown()
         orphaned_segments_removed(segments)
+        faulthandler.cancel_dump_traceback_later()
     return code
