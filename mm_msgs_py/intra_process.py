@@ -378,6 +378,15 @@ def end_subscription(node: Any, subscription: Any) -> None:
         node.destroy_subscription(subscription)
 
 
+def is_heard(publisher: Any) -> bool:
+    """Whether what ``publisher`` (either kind) sends now reaches a subscriber: a bus
+    subscription of its topic, or a matched reader. On a volatile topic a message sent before
+    a reader matched never reaches it."""
+    if isinstance(publisher, LocalPublisher) and publisher._readers:
+        return True
+    return publisher.get_subscription_count() > 0
+
+
 def subscriptions_on(node: Any, topic: str) -> int:
     """How many subscriptions the node has on ``topic`` (relative or absolute; a bus
     subscription is one, by its rclpy reader)."""
@@ -393,6 +402,7 @@ __all__ = [
     "active_bus",
     "enabled",
     "end_subscription",
+    "is_heard",
     "sample_publisher",
     "sample_subscription",
     "subscriptions_on",

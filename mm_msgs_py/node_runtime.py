@@ -298,6 +298,8 @@ def run_nodes(
     # spin loop below end on the shut-down context instead.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _let_rclpy_shut_down)
+    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID`: every thread's stack (a C handler)
+        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     nodes: list[Any] = []
     executor = None
     segments: set = set()

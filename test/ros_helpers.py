@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -19,6 +20,14 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout: float) -> 
     return predicate()
 
 
+def print_stacks(proc: subprocess.Popen, settle: float = 1.0) -> None:
+    """Ask a running node process for every thread's stack (SIGUSR1: faulthandler, which
+    ``run_nodes`` registers; it writes to the process's stderr) and give it ``settle`` s."""
+    if proc.poll() is None and hasattr(signal, "SIGUSR1"):
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(settle)
+
+
 def stop_processes(procs: dict[str, Any], timeout: float = 10.0) -> dict[str, Any]:
     """SIGINT (by PID) to every process of ``procs`` still running, then wait for each.
 
@@ -32,9 +41,24 @@ def stop_processes(procs: dict[str, Any], timeout: float = 10.0) -> dict[str, An
         try:
             codes[name] = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            print_stacks(proc)  # (into its log, for the failure report)
             proc.kill()
             codes[name] = f"hung on SIGINT, killed: {proc.wait()}"
     return codes
+
+
+def killable_env() -> dict[str, str]:
+    """The environment for a ROS process a test kills with SIGKILL (and for the one that
+    replaces it): Fast DDS on UDP only.
+
+    A Fast DDS process killed while it holds the lock of a peer's shared-memory port (it
+    writes into the reader's segment) leaves that lock taken: the next process to write to
+    the port blocks on it for good (eProsima/Fast-DDS#1144, #6117). Seen here twice in ~20
+    runs under a CPU hog: a restarted controller that never printed its first line, and one
+    that hung in its teardown with the GIL held. Without shared memory the kill touches no
+    other process's state; the rest of the graph still uses it, and talks to this one over
+    loopback UDP."""
+    return {**os.environ, "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
 
 
 # The exit codes of a graph whose tracking process was SIGKILLed and started again, once

@@ -149,6 +149,42 @@ def test_each_stamp_is_answered_once_and_repeats_are_ignored(namespace, executor
     assert all(abs(v) <= 27.5 for v in plant.micro)
 
 
+def test_a_sample_is_answered_only_once_the_command_topic_has_a_subscriber(namespace, executor):
+    """An answer sent before the plant's command reader matched would be lost, and the plant's
+    re-send of that sample ignored as answered (a lockstep plant then waits for good): the
+    controller leaves samples unanswered until the command topic has a subscriber, then
+    answers the re-send."""
+    tracking = TrackingNode(namespace=namespace)
+    feeder = Node("feedback_only", namespace=namespace)
+    pub = feeder.create_publisher(
+        JointState, topics.MOTOR_FEEDBACK, qos_for(topics.MOTOR_FEEDBACK)
+    )
+    executor.add_node(tracking)
+    executor.add_node(feeder)
+    counts = Transmission().micro_counts(math.radians(90.0))
+    sample = MotorFeedback(5_000_000, counts, 37000, 0.0, 0.0, 0.0, 0.0).to_msg()
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+        pub.publish(sample)
+        assert spin_until(executor, lambda: tracking.unheard_samples == 1, 5.0)
+        assert tracking.answered == 0
+        answers: list[float] = []
+        feeder.create_subscription(
+            Float64,
+            topics.MICRO_VOLTAGE_COMMAND,
+            lambda m: answers.append(m.data),
+            qos_for(topics.MICRO_VOLTAGE_COMMAND),
+        )
+        assert spin_until(executor, lambda: tracking._command_pub.get_subscription_count(), 10.0)
+        pub.publish(sample)  # the plant's re-send: same stamp
+        assert spin_until(executor, lambda: len(answers) == 1, 5.0)
+        assert tracking.answered == 1 and tracking.ignored_repeats == 0
+        assert abs(answers[0]) <= 27.5
+    finally:
+        executor.remove_node(feeder)
+        feeder.destroy_node()
+
+
 def test_state_decimation_publishes_every_nth_state_and_answers_every_sample(namespace, executor):
     tracking = TrackingNode(
         namespace=namespace, parameter_overrides=[Parameter("state_decimation", value=3)]

@@ -27,7 +27,12 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from ros_helpers import EXIT_CODES_AFTER_A_RESTART, spin_until, stop_processes  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    EXIT_CODES_AFTER_A_RESTART,
+    killable_env,
+    spin_until,
+    stop_processes,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -165,14 +170,16 @@ class Watcher(Node):
         return self.timing.get("watchdog_active")
 
 
-def _start(module: str, ns: list[str], log: Path, *params: str) -> subprocess.Popen:
+def _start(
+    module: str, ns: list[str], log: Path, *params: str, env: dict[str, str] | None = None
+) -> subprocess.Popen:
     args = [a for p in params for a in ("-p", p)]
     with log.open("ab") as err:  # the child has its own descriptor
         return subprocess.Popen(
             [sys.executable, "-m", module, *ns, *args],
             stdout=subprocess.DEVNULL,
             stderr=err,
-            env=dict(os.environ),
+            env=env or dict(os.environ),
         )
 
 
@@ -187,7 +194,13 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
     )
     procs = {
         "tracking": _start(
-            "mm_control.nodes.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
+            "mm_control.nodes.tracking_node",
+            ns,
+            logs["tracking"],
+            period,
+            AGE,
+            *KNOWN_PAYLOAD,
+            env=killable_env(),  # (it is killed below)
         ),
         "balancing": _start(
             "mm_control.nodes.balancing_node", ns, logs["balancing"], period, AGE, *KNOWN_PAYLOAD
@@ -275,7 +288,13 @@ def test_a_killed_tracking_controller_restarted_rejoins_and_takes_over(namespace
         # commands clear the watchdog (the crash was the one trip) and drive the micro again.
         restarted = time.monotonic()
         procs["tracking (restarted)"] = _start(
-            "mm_control.nodes.tracking_node", ns, logs["tracking"], period, AGE, *KNOWN_PAYLOAD
+            "mm_control.nodes.tracking_node",
+            ns,
+            logs["tracking"],
+            period,
+            AGE,
+            *KNOWN_PAYLOAD,
+            env=killable_env(),
         )
         assert wait(lambda: watcher.watchdog() == "False", 20.0), why()
         cleared_after = time.monotonic() - restarted

@@ -15,7 +15,13 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from ros_helpers import EXIT_CODES_AFTER_A_RESTART, spin_until, stop_processes  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    EXIT_CODES_AFTER_A_RESTART,
+    killable_env,
+    print_stacks,
+    spin_until,
+    stop_processes,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -46,74 +52,57 @@ class User(Node):
         self.truth = GroundTruth.from_msg(msg)
 
 
-def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(namespace):
+def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(namespace, tmp_path):
     ns = ["--ros-args", "-r", f"__ns:={namespace}"]
-    env = dict(os.environ)
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", module, *ns],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        for module in ("mm_control.nodes.tracking_node", "mm_control.nodes.balancing_node")
-    ]
+    logs: list = []
+
+    def start(module: str, *params: str) -> subprocess.Popen:
+        args = [a for p in params for a in ("-p", p)]
+        log = tmp_path / f"{len(logs)}_{module.rsplit('.', 1)[-1]}.log"
+        logs.append(log)
+        with log.open("w") as out:  # (each process's log, shown if the test fails)
+            return subprocess.Popen(
+                [sys.executable, "-m", module, *ns, *args],
+                env=dict(os.environ),
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+
+    procs = [start("mm_control.nodes.tracking_node"), start("mm_control.nodes.balancing_node")]
     user = User(namespace)
     ex = SingleThreadedExecutor()
     ex.add_node(user)
     try:
         time.sleep(1.0)  # the plant comes after the controllers, the planner last
         procs.append(
-            subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "mm_sim.node.plant_node",
-                    *ns,
-                    "-p",
-                    "payload_mass:=1.0",
-                    "-p",
-                    f"initial_link_angle:={math.radians(70.0)}",
-                    "-p",
-                    f"initial_nut_position:={1.0 * 9.8 * 0.4 / (568 * 0.075)}",
-                ],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
+            start(
+                "mm_sim.node.plant_node",
+                "payload_mass:=1.0",
+                f"initial_link_angle:={math.radians(70.0)}",
+                f"initial_nut_position:={1.0 * 9.8 * 0.4 / (568 * 0.075)}",
             )
         )
         time.sleep(1.0)
-        procs.append(
-            subprocess.Popen(
-                [sys.executable, "-m", "mm_control.nodes.planner_node", *ns],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
+        procs.append(start("mm_control.nodes.planner_node"))
         assert spin_until(ex, lambda: user.truth is not None and user.truth.stamp_ns > 0, 30.0)
         assert spin_until(ex, lambda: user.goals.get_subscription_count() > 0, 30.0)
         # the planner is ready once it has made its first (hold) plan from the feedback
         assert spin_until(ex, lambda: user.plans >= 1, 30.0)
         spin_until(ex, lambda: False, 0.5)
-        start = user.truth.stamp_ns * 1e-9
+        start_time = user.truth.stamp_ns * 1e-9
         user.goals.publish(goal_msg([GoalPoint(math.radians(110.0), 1.0)]))
         assert spin_until(ex, lambda: user.plans >= 2, 30.0), "the goal was planned"
-        assert spin_until(ex, lambda: user.truth.stamp_ns * 1e-9 > start + 2.0, 60.0)
+        assert spin_until(ex, lambda: user.truth.stamp_ns * 1e-9 > start_time + 2.0, 60.0)
         assert math.degrees(user.truth.link_angle) == pytest.approx(110.0, abs=0.5)
         assert abs(user.truth.nut_position - 1.0 * 9.8 * 0.4 / (568 * 0.075)) < 0.01
     finally:
-        for proc in procs:
-            proc.send_signal(signal.SIGINT)
-        for proc in procs:
-            try:
-                assert proc.wait(timeout=10.0) == 0
-            finally:
-                if proc.poll() is None:
-                    proc.kill()
+        codes = stop_processes(dict(zip((p.name for p in logs), procs, strict=True)))
         ex.remove_node(user)
         user.destroy_node()
         ex.shutdown()
+    assert set(codes.values()) == {0}, f"exit codes {codes}\n" + "\n".join(
+        f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs
+    )
 
 
 def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits(
@@ -124,23 +113,22 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
     ns = ["--ros-args", "-r", f"__ns:={namespace}"]
-    env = dict(os.environ)
     logs: list = []
 
-    def start(module: str, *params: str) -> subprocess.Popen:
+    def start(module: str, *params: str, env: dict[str, str] | None = None) -> subprocess.Popen:
         args = [a for p in params for a in ("-p", p)]
         log = tmp_path / f"{len(logs)}_{module.rsplit('.', 1)[-1]}.log"
         logs.append(log)
         with log.open("w") as out:  # (each process's log, shown if the test fails)
             return subprocess.Popen(
                 [sys.executable, "-m", module, *ns, *args],
-                env=env,
+                env=env or dict(os.environ),
                 stdout=out,
                 stderr=subprocess.STDOUT,
             )
 
     procs = {
-        "tracking": start("mm_control.nodes.tracking_node"),
+        "tracking": start("mm_control.nodes.tracking_node", env=killable_env()),
         "balancing": start("mm_control.nodes.balancing_node"),
         "planner": start("mm_control.nodes.planner_node"),
         "plant": start(
@@ -164,8 +152,10 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         waiting_at = user.truth.stamp_ns
         spin_until(ex, lambda: False, 1.0)
         assert user.truth.stamp_ns == waiting_at  # the plant waits for the dead peer
-        procs["tracking (restarted)"] = start("mm_control.nodes.tracking_node")
+        procs["tracking (restarted)"] = start("mm_control.nodes.tracking_node", env=killable_env())
         rejoined = spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
+        if not rejoined:
+            print_stacks(procs["tracking (restarted)"])
         assert rejoined, "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs)
         assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
     finally:
@@ -174,4 +164,6 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         user.destroy_node()
         ex.shutdown()
         orphaned_segments_removed(crashed)
-    assert codes == EXIT_CODES_AFTER_A_RESTART
+    assert codes == EXIT_CODES_AFTER_A_RESTART, "\n".join(
+        f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs
+    )

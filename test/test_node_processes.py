@@ -55,3 +55,33 @@ def test_node_process_exits_cleanly_on_signal(module, sig, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="no SIGUSR1 here")
+def test_sigusr1_prints_every_threads_stack_and_the_node_runs_on(tmp_path):
+    """``kill -USR1 PID`` on a node that seems stuck shows where each thread is, and stops
+    nothing: the node still exits 0 on SIGINT afterwards."""
+    args = [sys.executable, "-m", "mm_control.nodes.tracking_node"]
+    args += ["--ros-args", "-r", f"__ns:=/usr1_{os.getpid()}"]
+    log = tmp_path / "tracking.log"
+    with log.open("w") as out:
+        proc = subprocess.Popen(args, env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 20.0
+        while " up: " not in log.read_text() and time.monotonic() < deadline:
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGUSR1)
+        while "Current thread" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.5)
+        assert proc.poll() is None, log.read_text()  # it runs on
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10.0) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = log.read_text()
+    assert "Current thread" in text and "in run_nodes" in text, text  # the main thread's
+    assert "in _watch" in text, text  # and the others' (ShutdownGuard's thread)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -21,7 +20,7 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
+from ros_helpers import killable_env, spin_until  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from std_msgs.msg import Float64, String  # noqa: E402
 
@@ -274,7 +273,7 @@ def start_recorder(namespace: str, bag: Path) -> subprocess.Popen:
             "-p",
             f"output:={bag}",
         ],
-        env=dict(os.environ),
+        env=killable_env(),  # (one test kills it with SIGKILL)
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
     )

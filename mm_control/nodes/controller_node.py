@@ -43,12 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from mm_control.laws.controller_config import (
-    ControllerPair,
-    build_controllers,
-    default_config,
-    nominal_model,
-)
+from mm_control.laws.controller_config import ControllerPair, build_controllers
 from mm_control.laws.measurement import (
     Measurement,
     MeasurementProcessor,
@@ -57,10 +52,11 @@ from mm_control.laws.measurement import (
 )
 from mm_control.laws.planner import CubicPlan, PlanningError
 from mm_control.laws.supervisor import OK, ZEROED, SafetySupervisor, Verdict
+from mm_control.nodes.controller_parameters import declare_and_read
 from mm_control.nodes.planner_node import knots_to_plan
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import JointStateCdr, float64_cdr
-from mm_msgs_py.intra_process import sample_publisher, sample_subscription
+from mm_msgs_py.intra_process import is_heard, sample_publisher, sample_subscription
 from mm_msgs_py.messages import (
     MessageFormatError,
     MotorFeedback,
@@ -71,22 +67,12 @@ from mm_msgs_py.messages import (
     ns_to_stamp,
 )
 from mm_msgs_py.node_runtime import LogThrottle, serve_trigger
-from mm_msgs_py.parameters import (
-    declare,
-    declare_config,
-    finish_parameters,
-    read_config,
-    refuse_run_time_changes,
-)
+from mm_msgs_py.parameters import refuse_run_time_changes
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
-from mm_msgs_py.units import Transmission
-from mm_msgs_py.validation import ParameterError, spec_of
-from mm_sim.model.plant_parameters import unknown_physics
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 # ~/state signals that are the command: 0 V while the supervisor has zeroed it
 ZEROED_SIGNALS = ("voltage", "voltage_unclamped")
-DEFAULT_MAX_FEEDBACK_AGE = 0.02  # s
 STATE_TOPIC = "~/state"
 SAFETY_TOPIC = "~/safety"
 
@@ -96,71 +82,11 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str, command_topic: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        # Parameters: the whole ControllerConfig (dotted names, defaults = our best
-        # controller, config/controllers.yaml) plus the sampling facts both nodes need.
-        # All read-only at run time; the four below are typed by rclpy (1 is not a float here),
-        # their ranges are the ones checked below.
-        declare_config(self, default_config())
-        # What the laws believe the arm is: ``model.<dotted physics name>``, the nominal (the
-        # report's) model unless set; a plant with other physics is a model mismatch.
-        declare_config(self, nominal_model(), prefix="model.")
-        declare(
-            self,
-            "control_period",
-            0.001,
-            "T: the plant's sample and command period [s]",
-            low=1e-5,
-            high=0.1,
-            dynamic_typing=False,
-        )
-        cpt = spec_of(Transmission, "counts_per_turn")
-        declare(
-            self,
-            "counts_per_turn",
-            512,
-            f"{cpt.doc} (the plant's)",
-            low=cpt.low,
-            high=cpt.high,
-            dynamic_typing=False,
-        )
-        # real time: a sample this much later than the timeliest recent one is not answered
-        declare(
-            self,
-            "max_feedback_age",
-            DEFAULT_MAX_FEEDBACK_AGE,
-            "real time: a sample this much later than the timeliest recent one is not answered"
-            " [s]",
-            low=0.0,
-            high=10.0,
-            dynamic_typing=False,
-        )
-        # ~/state on every Nth answered sample (1: all; recording and analysis want them all)
-        declare(
-            self,
-            "state_decimation",
-            1,
-            "publish ~/state on every Nth answered sample (1: all)",
-            low=1,
-            high=10**6,
-            dynamic_typing=False,
-        )
-        self.config = read_config(self, default_config())
-        unknown_physics(self._parameter_overrides, prefix="model.")
-        self.model_params = read_config(self, nominal_model(), prefix="model.")
-        period = self.get_parameter("control_period").value
-        if not isinstance(period, numbers.Real) or not 1e-5 <= period <= 0.1:
-            raise ParameterError(f"control_period = {period!r} s is outside [1e-05, 0.1] s")
-        transmission = Transmission(counts_per_turn=self.get_parameter("counts_per_turn").value)
-        max_age = self.get_parameter("max_feedback_age").value
-        if not isinstance(max_age, numbers.Real) or not 0.0 <= max_age <= 10.0:
-            raise ParameterError(f"max_feedback_age = {max_age!r} s is outside [0, 10] s")
-        self._max_age_ns = round(max_age * 1e9)
-        self._state_every = self.get_parameter("state_decimation").value
-        if not isinstance(self._state_every, int) or not 1 <= self._state_every <= 10**6:
-            raise ParameterError(
-                f"state_decimation = {self._state_every!r} is not a whole number in [1, 1e6]"
-            )
-        finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
+        settings = declare_and_read(self)  # (all read-only; typos warned)
+        self.config, self.model_params = settings.config, settings.model_params
+        period, transmission = settings.control_period, settings.transmission
+        self._max_age_ns = round(settings.max_feedback_age * 1e9)
+        self._state_every = settings.state_decimation
         self._delay_floor_ns: int | None = None
         # sim time is lockstep (and its clock reads 0 until the first /clock): never stale
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -191,6 +117,8 @@ class ControllerNode(Node):
         self.answered = 0
         self.states_published = 0
         self.ignored_repeats = 0
+        self._heard = False  # the command topic had a matched reader (see _plant_listens)
+        self.unheard_samples = 0
         # (per-sample topics: between the nodes of one process over the intra-process bus)
         self._command_pub = sample_publisher(
             self, Float64, command_topic, publisher_qos_for(command_topic)
@@ -218,6 +146,11 @@ class ControllerNode(Node):
             topics.MOTOR_FEEDBACK,
             self._on_feedback,
             qos_for(topics.MOTOR_FEEDBACK),
+        )
+        self.get_logger().info(
+            f"{self.get_name()} up: T={self._period} s on "
+            f"{'sim time' if self._sim_time else 'the wall clock'}; answers "
+            f"{self.resolve_topic_name(topics.MOTOR_FEEDBACK)} on {self._command_pub.topic_name}"
         )
 
     def published_counts(self) -> dict[str, int]:
@@ -391,6 +324,26 @@ class ControllerNode(Node):
             )
         return True
 
+    def _plant_listens(self) -> bool:
+        """Until the command topic has a matched reader an answer would be lost (a volatile
+        topic keeps nothing for a reader matched later), and the plant's re-send of that
+        sample ignored as answered: a restarted controller whose feedback reader matched
+        before its command writer did left a lockstep plant waiting for good. So a sample is
+        answered only once the plant listens (in lockstep it re-sends; in real time the next
+        one comes)."""
+        if is_heard(self._command_pub):
+            self._heard = True
+            if self.unheard_samples:
+                self.get_logger().info(f"{self._command_pub.topic_name} has a subscriber now")
+            return True
+        if not self.unheard_samples:
+            self.get_logger().info(
+                f"no subscriber on {self._command_pub.topic_name} yet: samples are not answered"
+                " until one matches"
+            )
+        self.unheard_samples += 1
+        return False
+
     def _on_feedback(self, data: bytes) -> None:
         try:
             fb = motor_feedback_from_cdr(data)
@@ -399,6 +352,8 @@ class ControllerNode(Node):
                 self.get_logger().error(
                     f"bad feedback ignored: {err}" + self._bad_feedback_log.and_more()
                 )
+            return
+        if not self._heard and not self._plant_listens():
             return
         if self._last_stamp is not None and fb.stamp_ns <= self._last_stamp:
             self.ignored_repeats += 1  # answered already (a re-send) or out of order
@@ -465,6 +420,8 @@ class ControllerNode(Node):
         # sample k (state, estimate) is out before sample k + 1 can exist.
         self._volts = volts = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
         self._command_pub.publish(float64_cdr(volts))
+        if not self.answered:  # (a restarted process says where it took over)
+            self.get_logger().info(f"first sample answered: t={t:.3f} s")
         self.answered += 1
 
     def _publish_state(self, t: float, stamp_ns: int, mode: int) -> None:
