@@ -51,13 +51,12 @@ def killable_env() -> dict[str, str]:
     """The environment for a ROS process a test kills with SIGKILL (and for the one that
     replaces it): Fast DDS on UDP only.
 
-    A Fast DDS process killed while it holds the lock of a peer's shared-memory port (it
-    writes into the reader's segment) leaves that lock taken: the next process to write to
-    the port blocks on it for good (eProsima/Fast-DDS#1144, #6117). Seen here twice in ~20
-    runs under a CPU hog: a restarted controller that never printed its first line, and one
-    that hung in its teardown with the GIL held. Without shared memory the kill touches no
-    other process's state; the rest of the graph still uses it, and talks to this one over
-    loopback UDP."""
+    A Fast DDS process killed while it holds the lock of a peer's shared-memory port (a
+    writer pushes into the reader's segment) can leave that lock taken, and the next writer to
+    that port blocks on it (eProsima/Fast-DDS#1144, #6117). A precaution: once, under a CPU
+    hog, a restarted controller hung in its teardown with the GIL held (cause not found; this
+    is a candidate). Without shared memory the kill touches no other process's state; the
+    rest of the graph talks to this process over loopback UDP."""
     return {**os.environ, "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
 
 
