@@ -52,6 +52,9 @@ from mm_msgs_py import topics
 from mm_msgs_py.cdr import clock_from_cdr
 
 BUDGET = 0.002  # s wall: a drain's longest run before the executor gets its turn
+# s wall, the same for a lockstep graph of its own (LockstepGraph): no timer there waits on
+# the wall clock, and each turn of the executor costs ~70 us (2-3 % of the graph at 0.002)
+LOCKSTEP_BUDGET = 0.01
 # s wall between looks for a subscriber outside the bus: one matched later misses at most this
 # much of what it would have received (its discovery takes seconds)
 LISTENER_CHECK = 0.05
@@ -134,7 +137,8 @@ class LocalPublisher:
 class IntraProcess:
     """The bus of one process: bus subscriptions by resolved topic, and the delivery FIFO."""
 
-    def __init__(self) -> None:
+    def __init__(self, budget: float = BUDGET) -> None:
+        self.budget = budget  # s wall: a drain's longest run (``resume``)
         self._readers: dict[str, list[Reader]] = {}
         self._taps: dict[str, list[tuple[Log, Any]]] = {}
         self._subscriptions: list[LocalSubscription] = []
@@ -210,14 +214,14 @@ class IntraProcess:
         if not self._draining:
             self.resume()
 
-    def resume(self, budget: float = BUDGET) -> None:
+    def resume(self, budget: float | None = None) -> None:
         """Deliver queued messages in order (those their callbacks publish too) for up to
-        ``budget`` s; what is left waits for the next ``resume``."""
+        ``budget`` s (None: the bus's); what is left waits for the next ``resume``."""
         if self._draining:
             return
         self._draining = True
         queue, clock = self._queue, time.perf_counter
-        deadline = clock() + budget
+        deadline = clock() + (self.budget if budget is None else budget)
         try:
             while queue:
                 readers, data = queue.popleft()
@@ -288,9 +292,9 @@ class IntraProcess:
         for source, clocks in sources:
             source._last_time_set = now  # (what a clock attached later starts from)
             for clock in clocks:
-                handle = clock.handle
-                with handle:
-                    handle.set_ros_time_override(point)
+                # (without rclpy's ``with handle``, 0.7 us a clock: it keeps a clock from being
+                # destroyed meanwhile, and only this thread destroys the nodes' clocks)
+                clock.handle.set_ros_time_override(point)
 
 
 def _ros_time() -> list[Any]:
@@ -396,6 +400,7 @@ def subscriptions_on(node: Any, topic: str) -> int:
 
 __all__ = [
     "BUDGET",
+    "LOCKSTEP_BUDGET",
     "IntraProcess",
     "LocalPublisher",
     "LocalSubscription",

@@ -35,7 +35,7 @@ from mm_control.runs.closed_loop import ClosedLoopResult, hardware_limits
 from mm_control.runs.scenario_run import GOAL_LEAD, plant_values
 from mm_control.runs.scenarios import Scenario
 from mm_msgs_py import topics
-from mm_msgs_py.intra_process import IntraProcess, enabled, subscriptions_on
+from mm_msgs_py.intra_process import LOCKSTEP_BUDGET, IntraProcess, enabled, subscriptions_on
 from mm_msgs_py.messages import GoalPoint, goal_msg, ns_to_stamp
 from mm_msgs_py.qos import qos_for
 from mm_sim.model.plant import JointPlant
@@ -108,7 +108,7 @@ class LockstepGraph:
             Parameter(k, value=v) for k, v in (controller_overrides or {}).items()
         ]
         ns = {"namespace": namespace} if namespace else {}
-        self.bus = IntraProcess() if intra_process else None
+        self.bus = IntraProcess(LOCKSTEP_BUDGET) if intra_process else None
         with enabled(self.bus) if self.bus else contextlib.nullcontext():
             self.planner = PlannerNode(parameter_overrides=sim_time, **ns)
             self.tracking = TrackingNode(cli_args=cli, parameter_overrides=controller_params, **ns)
