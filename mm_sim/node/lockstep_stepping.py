@@ -5,8 +5,9 @@ to (k+1) T and sends sample k+1. A pending sample that is not answered within
 ``resend_period`` (wall time) is re-sent with the same stamp, which controllers ignore if they
 answered it already (a controller answers only once its command topic has a subscriber, so an
 answer is never sent into a topic whose reader has not matched yet, and lost); after
-``peer_timeout`` the node fails with an error naming the silent topic(s). A sample lost on its way (a fault) cannot be answered: the amplifiers hold the last
-commands for that period and the next sample follows at once, as in real time.
+``peer_timeout`` the node fails with an error naming the silent topic(s). A sample lost on
+its way (a fault) cannot be answered: the amplifiers hold the last commands for that period
+and the next sample follows at once, as in real time.
 """
 
 from __future__ import annotations
