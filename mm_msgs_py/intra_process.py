@@ -25,10 +25,11 @@ between nodes of the same process: ~20 us a publication and ~45 us of executor w
 
 Order. Deliveries go through one FIFO, drained by the outermost ``publish`` (a callback that
 publishes only queues): no recursion, every message in publication order, none dropped, the
-same order in every run. A drain stops after ``BUDGET`` s with the rest queued (a lockstep
-graph would otherwise run its whole duration inside its first publication, its timers and
-services starved); ``backlog`` then says so, the ``on_backlog`` callbacks are called (a
-spinner ends its slice) and ``resume()`` goes on.
+same order in every run. A drain stops after the bus's ``budget`` (``BUDGET``;
+``LOCKSTEP_BUDGET`` for ``LockstepGraph``) with the rest queued (a lockstep graph would
+otherwise run its whole duration inside its first publication, its timers and services
+starved); ``backlog`` then says so, the ``on_backlog`` callbacks are called (a spinner ends
+its slice) and ``resume()`` goes on.
 
 A reader that only keeps what it hears (a recorder on sim time) can instead give
 ``sample_subscription`` a ``tap`` = (log, label): the publishers append ``(time_ns, label,
