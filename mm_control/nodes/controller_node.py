@@ -4,6 +4,8 @@
 
 Each feedback stamp is answered exactly once: a repeated stamp (the lockstep plant re-sending a
 pending sample) or an older one (out of order) is ignored, which is what lockstep relies on.
+No sample is answered before the command topic has a subscriber (an answer sent then would be
+lost, and its re-sends ignored): see ``_plant_listens``.
 dt is the time since the last sample the law saw (the control period for the first one).
 An implausible sample (a non-finite value, or an encoder that moved faster than
 ``measurement.max_motor_speed``: a glitch; see ``measurement.encoder_jump``) is answered
