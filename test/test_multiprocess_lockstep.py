@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from mm_msgs_py import topics  # noqa: E402
-from mm_msgs_py.messages import GoalPoint, GroundTruth, goal_msg  # noqa: E402
+from mm_msgs_py.messages import GoalPoint, GroundTruth, goal_msg, ns_to_stamp  # noqa: E402
 from mm_msgs_py.qos import qos_for  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
@@ -50,6 +50,9 @@ class User(Node):
 
     def _on_truth(self, msg: JointState) -> None:
         self.truth = GroundTruth.from_msg(msg)
+
+
+GOAL_AHEAD = 1.0  # s plant time between the goal's sending and its start
 
 
 def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(namespace, tmp_path):
@@ -89,8 +92,13 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         # the planner is ready once it has made its first (hold) plan from the feedback
         assert spin_until(ex, lambda: user.plans >= 1, 30.0)
         spin_until(ex, lambda: False, 0.5)
-        start_time = user.truth.stamp_ns * 1e-9
-        user.goals.publish(goal_msg([GoalPoint(math.radians(110.0), 1.0)]))
+        # The goal stamped ahead, as docs/controllers.md says to across processes: the plant
+        # does not wait for a plan in flight, and under load its wall-time latency becomes
+        # plant time (seen with a CPU hog: a plan 0.46 s late, the supervisors tripped).
+        start_time = user.truth.stamp_ns * 1e-9 + GOAL_AHEAD
+        goal = goal_msg([GoalPoint(math.radians(110.0), 1.0)])
+        ns_to_stamp(round(start_time * 1e9), goal.header.stamp)
+        user.goals.publish(goal)
         assert spin_until(ex, lambda: user.plans >= 2, 30.0), "the goal was planned"
         assert spin_until(ex, lambda: user.truth.stamp_ns * 1e-9 > start_time + 2.0, 60.0)
         assert math.degrees(user.truth.link_angle) == pytest.approx(110.0, abs=0.5)
