@@ -8,6 +8,7 @@ a lockstep graph gives the same physics on the bus as over the middleware.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -272,3 +273,33 @@ def test_a_lockstep_graph_on_the_bus_gives_the_physics_it_gives_over_the_middlew
     # the same samples answered with the same commands, in the same order: the same run
     for signal in ("t", "phi", "a", "voltages", "currents", "m_hat"):
         np.testing.assert_array_equal(getattr(on_bus, signal), getattr(over_dds, signal))
+
+
+@pytest.mark.parametrize("budget", [intra_process.BUDGET, math.inf], ids=["2ms", "unbounded"])
+def test_the_plants_diagnostics_count_every_sample_before_theirs_however_long_a_drain(
+    ros, namespace, budget
+):
+    """A sample published outside a drain (the runner releasing one held for a plan) runs
+    the next samples inside its publish: the plant counts each sample before publishing it,
+    so the diagnostics of sample k say k samples and k feedback messages went out before it,
+    in every run (the recorded bag of a lockstep graph is the same bytes run after run)."""
+    from mm_control.runs.graph import LockstepGraph
+    from mm_control.runs.scenarios import chapter5_move
+
+    graph = LockstepGraph(chapter5_move(0.5, hold=0.1), namespace=namespace)
+    graph.bus.budget = budget  # unbounded: the whole run inside the first release
+    plant = graph.plant
+    seen: list[tuple[int, int, int]] = []
+    publish = plant._publish_diagnostics
+
+    def counted(stamp_ns: int) -> None:
+        seen.append((plant.plant.step_index, plant.samples_published, plant.feedback_published))
+        publish(stamp_ns)
+
+    plant._publish_diagnostics = counted
+    try:
+        graph.run()
+    finally:
+        graph.shutdown()
+    assert len(seen) >= 6  # every 0.1 s of plant time
+    assert all(samples == k + 1 and feedback == k for k, samples, feedback in seen), seen

@@ -431,9 +431,12 @@ class PlantNode(Node):
             self._clock_pub.publish(clock_cdr(stamp))
         sample = self.faults.deliver(self.plant.feedback)
         events = self.faults.drain_events() if self.faults.events else None
+        # Counted before each publish: on an intra-process bus a publish outside a drain runs
+        # the next samples inside it (their diagnostics then saw this sample uncounted: a
+        # bag differing between runs of a lockstep graph)
         if self.plant.step_index % self._truth_every == 0:
-            self._truth_pub.publish(self.plant.ground_truth.to_cdr(stamp))
             self.truth_published += 1
+            self._truth_pub.publish(self.plant.ground_truth.to_cdr(stamp))
         self.samples_published += 1
         if events:
             self._publish_fault_events(events, offset)
@@ -443,8 +446,8 @@ class PlantNode(Node):
         if sample is None:
             return False
         self._feedback_cdr = sample.to_cdr(offset + sample.stamp_ns)
-        self._feedback_pub.publish(self._feedback_cdr)
         self.feedback_published += 1
+        self._feedback_pub.publish(self._feedback_cdr)
         return True
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
