@@ -52,24 +52,37 @@ class User(Node):
         self.truth = GroundTruth.from_msg(msg)
 
 
+class NodeProcesses:
+    """Starts node modules as processes in ``namespace``, each writing its own log in
+    ``folder`` (``logs``: their paths, for a failure report)."""
+
+    def __init__(self, namespace: str, folder) -> None:
+        self.ns = ["--ros-args", "-r", f"__ns:={namespace}"]
+        self.folder = folder
+        self.logs: list = []
+
+    def start(self, module: str, *params: str, env: dict[str, str] | None = None):
+        args = [a for p in params for a in ("-p", p)]
+        log = self.folder / f"{len(self.logs)}_{module.rsplit('.', 1)[-1]}.log"
+        self.logs.append(log)
+        with log.open("w") as out:
+            return subprocess.Popen(
+                [sys.executable, "-m", module, *self.ns, *args],
+                env=env or dict(os.environ),
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+
+    def report(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in self.logs)
+
+
 GOAL_AHEAD = 1.0  # s plant time between the goal's sending and its start
 
 
 def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(namespace, tmp_path):
-    ns = ["--ros-args", "-r", f"__ns:={namespace}"]
-    logs: list = []
-
-    def start(module: str, *params: str) -> subprocess.Popen:
-        args = [a for p in params for a in ("-p", p)]
-        log = tmp_path / f"{len(logs)}_{module.rsplit('.', 1)[-1]}.log"
-        logs.append(log)
-        with log.open("w") as out:  # (each process's log, shown if the test fails)
-            return subprocess.Popen(
-                [sys.executable, "-m", module, *ns, *args],
-                env=dict(os.environ),
-                stdout=out,
-                stderr=subprocess.STDOUT,
-            )
+    nodes = NodeProcesses(namespace, tmp_path)  # (each process's log, shown if it fails)
+    start, logs = nodes.start, nodes.logs
 
     procs = [start("mm_control.nodes.tracking_node"), start("mm_control.nodes.balancing_node")]
     user = User(namespace)
@@ -108,9 +121,7 @@ def test_processes_started_controllers_first_track_a_goal_sent_on_the_topic(name
         ex.remove_node(user)
         user.destroy_node()
         ex.shutdown()
-    assert set(codes.values()) == {0}, f"exit codes {codes}\n" + "\n".join(
-        f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs
-    )
+    assert set(codes.values()) == {0}, f"exit codes {codes}\n" + nodes.report()
 
 
 def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits(
@@ -120,20 +131,8 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
     (re-sending the pending sample); a new process answers it and the run goes on, holding."""
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
-    ns = ["--ros-args", "-r", f"__ns:={namespace}"]
-    logs: list = []
-
-    def start(module: str, *params: str, env: dict[str, str] | None = None) -> subprocess.Popen:
-        args = [a for p in params for a in ("-p", p)]
-        log = tmp_path / f"{len(logs)}_{module.rsplit('.', 1)[-1]}.log"
-        logs.append(log)
-        with log.open("w") as out:  # (each process's log, shown if the test fails)
-            return subprocess.Popen(
-                [sys.executable, "-m", module, *ns, *args],
-                env=env or dict(os.environ),
-                stdout=out,
-                stderr=subprocess.STDOUT,
-            )
+    nodes = NodeProcesses(namespace, tmp_path)  # (each process's log, shown if it fails)
+    start = nodes.start
 
     procs = {
         "tracking": start("mm_control.nodes.tracking_node", env=killable_env()),
@@ -164,7 +163,7 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         rejoined = spin_until(ex, lambda: user.truth.stamp_ns > waiting_at + 2e9, 60.0)
         if not rejoined:
             print_stacks(procs["tracking (restarted)"])
-        assert rejoined, "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs)
+        assert rejoined, nodes.report()
         assert abs(user.truth.link_angle - math.pi / 2) < math.radians(0.5)  # still holding
     finally:
         codes = stop_processes(procs)
@@ -172,6 +171,4 @@ def test_in_lockstep_a_killed_controller_restarted_rejoins_where_the_plant_waits
         user.destroy_node()
         ex.shutdown()
         orphaned_segments_removed(crashed)
-    assert codes == EXIT_CODES_AFTER_A_RESTART, "\n".join(
-        f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs
-    )
+    assert codes == EXIT_CODES_AFTER_A_RESTART, nodes.report()

@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from ros_helpers import stop_processes
 
 from mm_msgs_py.shm_cleanup import in_use_by_others, mapped_segments
 
@@ -76,12 +77,9 @@ def test_sigusr1_prints_every_threads_stack_and_the_node_runs_on(tmp_path):
             time.sleep(0.1)
         time.sleep(0.5)
         assert proc.poll() is None, log.read_text()  # it runs on
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10.0) == 0
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        codes = stop_processes({"tracking": proc})  # (SIGINT; killed if it hangs)
+    assert codes == {"tracking": 0}, log.read_text()
     text = log.read_text()
     assert "Current thread" in text and "in run_nodes" in text, text  # the main thread's
     assert "in _watch" in text, text  # and the others' (ShutdownGuard's thread)
