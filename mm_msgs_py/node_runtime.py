@@ -23,9 +23,17 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from mm_msgs_py.process_exit import (
+    EXIT_OK,
+    RECORDER_SHUTDOWN_GRACE,
+    RECORDER_TEARDOWN_DEADLINE,
+    SHUTDOWN_GRACE,
+    TEARDOWN_DEADLINE,
+    ExitDeadline,
+    ShutdownGuard,
+)
 from mm_msgs_py.validation import ParameterError
 
-EXIT_OK = 0
 EXIT_CONFIG_ERROR = 2
 EXIT_RUNTIME_ERROR = 1
 
@@ -224,49 +232,6 @@ class ProcessSpinner:
                 executor.shutdown()
 
 
-class ShutdownGuard:
-    """Ends the process if it is still there ``grace`` s after rclpy's context shut down.
-
-    A node must stop on SIGINT/SIGTERM. rclpy's signal handler shuts the context down and the
-    spin returns; the teardown after it (executors, nodes, rcl) has once, on a loaded machine,
-    not come back in 10 s (a planner process, not reproduced in 18 tries on a quiet one). A
-    daemon thread watches the context; once it is down, and the process still runs ``grace``
-    s later, the thread prints every thread's stack (to find the cause) and exits with
-    ``EXIT_OK``: the signal asked for the stop. Should the thread itself not get to run (the
-    GIL held by a stuck call: a restarted controller once hung so under a CPU hog, and this
-    thread printed nothing), ``run_nodes`` has armed faulthandler's own timer as its teardown
-    began, which needs no GIL: it prints the stacks and ends the process ``grace`` + 3 s in,
-    with code 1.
-    """
-
-    def __init__(self, context: Any, grace: float) -> None:
-        import threading
-
-        self.context, self.grace = context, grace
-        threading.Thread(target=self._watch, name="mm_arm_shutdown_guard", daemon=True).start()
-
-    def _watch(self) -> None:
-        import faulthandler
-
-        while self.context.ok():
-            time.sleep(0.2)
-        time.sleep(self.grace)
-        faulthandler.dump_traceback_later(3.0, exit=True)
-        print(
-            f"[mm_arm] still shutting down {self.grace:g} s after the context did: exiting now "
-            "(the stacks below show where it was)",
-            file=sys.stderr,
-            flush=True,
-        )
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        sys.stderr.flush()
-        os._exit(EXIT_OK)
-
-
-SHUTDOWN_GRACE = 6.0  # s after the context is down (mm_arm up sends SIGKILL at 10 s)
-RECORDER_SHUTDOWN_GRACE = 25.0  # s: a recorder writes its last chunk and index first (30 s)
-
-
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """Init rclpy with ``args`` (None: sys.argv), build the node, spin it to the end."""
     return run_nodes([node_factory], args)
@@ -304,7 +269,7 @@ def run_nodes(
     executor = None
     segments: set = set()
     code = EXIT_OK
-    grace = SHUTDOWN_GRACE
+    grace, teardown_deadline = SHUTDOWN_GRACE, TEARDOWN_DEADLINE
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except Exception as err:  # rcl could not parse the command line: nothing has started
@@ -326,7 +291,8 @@ def run_nodes(
             for node in nodes:
                 bus.follow_clock(node)
         recorder = any(getattr(n, "polls_subscriptions", False) for n in nodes)
-        grace = RECORDER_SHUTDOWN_GRACE if recorder else SHUTDOWN_GRACE
+        if recorder:
+            grace, teardown_deadline = RECORDER_SHUTDOWN_GRACE, RECORDER_TEARDOWN_DEADLINE
         ShutdownGuard(nodes[0].context, grace)
         # What exists now lives as long as the nodes: keep it out of the collector's way (full
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
@@ -346,12 +312,13 @@ def run_nodes(
         # A signal shuts the context down while a callback may still be running (a timer
         # querying the graph, say): what that callback raises then is part of shutting down.
         if rclpy.ok():
+            code = EXIT_RUNTIME_ERROR  # (what the traceback's exit will be)
             raise
         code = EXIT_OK
     finally:
-        # (ShutdownGuard's last resort: a teardown stuck with the GIL held still ends, stacks
-        # printed; a C thread's timer, cancelled once the teardown is done)
-        faulthandler.dump_traceback_later(grace + 3.0, exit=True)
+        # A teardown stuck in a middleware call holds the GIL: the process still ends, with
+        # this code and the stacks printed (cancelled once the teardown is done).
+        deadline = ExitDeadline(teardown_deadline, code)
         segments = mapped_segments()  # before shutdown unmaps them
         counts: dict[str, int] = {}
         for node in nodes:
@@ -367,5 +334,5 @@ def run_nodes(
             node.destroy_node()
         rclpy.try_shutdown()
         orphaned_segments_removed(segments)
-        faulthandler.cancel_dump_traceback_later()
+        deadline.cancel()
     return code
