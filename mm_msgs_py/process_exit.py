@@ -6,12 +6,12 @@ Two guards, both armed by ``node_runtime.run_nodes``:
 * ``ExitDeadline``: the teardown after the spin (executor, nodes, rcl) has not returned.
 
 rclpy calls into rcl and the middleware without releasing the GIL. A teardown call that does
-not return then stops every Python thread with it, ``ShutdownGuard``'s too. Seen in the
-multi-process tests, each time in a graph where a controller process had been SIGKILLed and
-started again: a restarted controller (a fresh-clone suite run with a CPU hog), and a plant
-stuck in ``destroy_node`` (``rcl_node_fini``; a CI run, no hog); the middleware call that did
-not return is not known. ``ExitDeadline`` needs no GIL: faulthandler's watchdog (a C thread)
-prints the stacks, and a POSIX timer ends the process with the code it was going to exit with.
+not return then stops every Python thread with it, ``ShutdownGuard``'s too. Seen three times:
+a planner process on a loaded machine; a restarted controller in a graph whose controller had
+been SIGKILLed (a CPU hog beside it); a plant stuck in ``destroy_node`` (``rcl_node_fini``) in
+such a graph (CI, no hog). Which middleware call did not return is not known. ``ExitDeadline``
+needs no GIL: faulthandler's watchdog (a C thread) prints the stacks, and a POSIX timer ends
+the process with the code it was going to exit with.
 """
 
 from __future__ import annotations
