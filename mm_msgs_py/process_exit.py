@@ -19,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import faulthandler
+import functools
 import os
 import sys
 import time
@@ -59,6 +60,7 @@ _SIGEV_THREAD = 2
 _CLOCK_MONOTONIC = 1
 
 
+@functools.cache
 def _libc_with_timers() -> Any | None:
     """libc (glibc >= 2.34 has the timer calls) or librt; None where there are none (macOS)."""
     for name in (None, ctypes.util.find_library("rt")):
@@ -71,6 +73,22 @@ def _libc_with_timers() -> Any | None:
     return None
 
 
+def _exit_timer(libc: Any, seconds: float, code: int) -> ctypes.c_void_p | None:
+    """A started POSIX timer that calls ``_exit(code)`` in ``seconds``; None if none could be
+    made."""
+    event = _SigEvent()
+    event.sigev_notify = _SIGEV_THREAD
+    event.sigev_value.sival_ptr = code  # (the whole register: _exit reads its low int)
+    event.sigev_notify_function = ctypes.cast(libc._exit, ctypes.c_void_p).value
+    timer = ctypes.c_void_p()
+    if libc.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)):
+        return None
+    whole = int(seconds)
+    due = _ITimerSpec(_TimeSpec(0, 0), _TimeSpec(whole, int((seconds - whole) * 1e9)))
+    libc.timer_settime(timer, 0, ctypes.byref(due), None)
+    return timer
+
+
 class ExitDeadline:
     """Ends the process with ``code`` ``seconds`` from now, printing every thread's stack just
     before, unless ``cancel()``\\ ed first; a C call holding the GIL does not stop it.
@@ -79,32 +97,21 @@ class ExitDeadline:
     is libc's ``_exit`` itself and whose value is ``code``: glibc calls ``_exit(code)`` on a
     thread of its own, which runs no Python (``sigval`` is one register-sized argument, as
     ``_exit``'s int is on x86-64 and arm64). The stacks come from faulthandler's watchdog
-    ``STACKS_AHEAD`` s earlier (a ``Timeout (0:00:04)!`` line, then the stacks). Without the
-    timer calls, faulthandler's own exit (code 1) ends the process instead.
+    ``STACKS_AHEAD`` s earlier (a ``Timeout (0:00:03.500000)!`` line for a 4 s deadline, then
+    the stacks). Without the timer calls, faulthandler's own exit (code 1) ends the process
+    instead.
     """
 
     STACKS_AHEAD = 0.5  # s
 
     def __init__(self, seconds: float, code: int) -> None:
         self.seconds, self.code = seconds, code
-        self._timer: ctypes.c_void_p | None = None
         self._libc = _libc_with_timers()
-        if self._libc is None:
+        self._timer = _exit_timer(self._libc, seconds, code) if self._libc else None
+        if self._timer is None:
             faulthandler.dump_traceback_later(seconds, exit=True)
-            return
-        faulthandler.dump_traceback_later(max(seconds - self.STACKS_AHEAD, 0.001), exit=False)
-        event = _SigEvent()
-        event.sigev_notify = _SIGEV_THREAD
-        event.sigev_value.sival_ptr = code  # (the whole register: _exit reads its low int)
-        event.sigev_notify_function = ctypes.cast(self._libc._exit, ctypes.c_void_p).value
-        timer = ctypes.c_void_p()
-        if self._libc.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)):
-            faulthandler.dump_traceback_later(seconds, exit=True)
-            return
-        whole = int(seconds)
-        due = _ITimerSpec(_TimeSpec(0, 0), _TimeSpec(whole, int((seconds - whole) * 1e9)))
-        self._libc.timer_settime(timer, 0, ctypes.byref(due), None)
-        self._timer = timer
+        else:
+            faulthandler.dump_traceback_later(max(seconds - self.STACKS_AHEAD, 1e-3), exit=False)
 
     def cancel(self) -> None:
         faulthandler.cancel_dump_traceback_later()
