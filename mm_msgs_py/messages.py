@@ -17,6 +17,12 @@
     payload          mass m [kg]        0                   0
     micro_amplifier  applied V_m [V]    commanded V_m [V]   current limit in force [A]
     macro_amplifier  applied V_M [V]    commanded V_M [V]   current limit in force [A]
+    micro_period     peak |I_m| [A]     time above I_c [s]  thermal RMS current [A]
+    macro_period     peak |I_M| [A]     time above I_c [s]  thermal RMS current [A]
+
+Applied voltages are the means over the period just ended (the current limit varies the
+voltage inside it); the peak |I| and the time above the continuous current I_c are over the
+same period, at every instant; the current limit is the one in force for the next period.
 
 The stamp is the sample time on the plant's clock (sim time in lockstep).
 The ROS message packages are imported lazily, so the dataclasses work without ROS.
@@ -44,11 +50,13 @@ GROUND_TRUTH_NAMES = (
     "payload",
     "micro_amplifier",
     "macro_amplifier",
+    "micro_period",
+    "macro_period",
 )
 
 
 FEEDBACK_CDR = JointStateCdr(FEEDBACK_NAMES, 2, 2, 2)
-GROUND_TRUTH_CDR = JointStateCdr(GROUND_TRUTH_NAMES, 7, 7, 7)
+GROUND_TRUTH_CDR = JointStateCdr(GROUND_TRUTH_NAMES, 9, 9, 9)
 
 
 class MessageFormatError(ValueError):
@@ -194,21 +202,27 @@ class GroundTruth(NamedTuple):
     macro_voltage_command: float  # V
     micro_current_limit: float  # A
     macro_current_limit: float  # A
+    micro_current_peak: float  # A, max |I_m| inside the period
+    macro_current_peak: float  # A
+    micro_time_above_continuous: float  # s of the period with |I_m| above the continuous limit
+    macro_time_above_continuous: float  # s
+    micro_thermal_current: float  # A, the bridge's I^2 t (RMS) estimate
+    macro_thermal_current: float  # A
 
     def to_msg(self, msg: Any | None = None) -> Any:
         msg = msg if msg is not None else _joint_state()
         ns_to_stamp(self.stamp_ns, msg.header.stamp)
         if len(msg.name) != len(GROUND_TRUTH_NAMES):  # a reused message keeps its names
             msg.name = list(GROUND_TRUTH_NAMES)
-        msg.position, msg.velocity, msg.effort = self._arrays()
+        msg.position, msg.velocity, msg.effort = self.arrays()
         return msg
 
     def to_cdr(self, stamp_ns: int) -> bytes:
         """The CDR bytes of ``to_msg()`` with the stamp ``stamp_ns`` (what the plant sends):
-        ``_arrays()`` concatenated, picked in one call (the plant sends one every period)."""
+        ``arrays()`` concatenated, picked in one call (the plant sends one every period)."""
         return GROUND_TRUTH_CDR.encode(stamp_ns, _TRUTH_ARRAYS((*self, 0.0)))
 
-    def _arrays(self) -> tuple[list[float], list[float], list[float]]:
+    def arrays(self) -> tuple[list[float], list[float], list[float]]:
         """(position, velocity, effort) in the order of the module docstring's table."""
         position = [
             self.link_angle,
@@ -218,6 +232,8 @@ class GroundTruth(NamedTuple):
             self.payload_mass,
             self.micro_voltage_applied,
             self.macro_voltage_applied,
+            self.micro_current_peak,
+            self.macro_current_peak,
         ]
         velocity = [
             self.link_rate,
@@ -227,6 +243,8 @@ class GroundTruth(NamedTuple):
             0.0,
             self.micro_voltage_command,
             self.macro_voltage_command,
+            self.micro_time_above_continuous,
+            self.macro_time_above_continuous,
         ]
         effort = [
             self.micro_link_torque,
@@ -236,6 +254,8 @@ class GroundTruth(NamedTuple):
             0.0,
             self.micro_current_limit,
             self.macro_current_limit,
+            self.micro_thermal_current,
+            self.macro_thermal_current,
         ]
         return position, velocity, effort
 
@@ -264,15 +284,21 @@ class GroundTruth(NamedTuple):
             macro_voltage_command=v[6],
             micro_current_limit=e[5],
             macro_current_limit=e[6],
+            micro_current_peak=p[7],
+            macro_current_peak=p[8],
+            micro_time_above_continuous=v[7],
+            macro_time_above_continuous=v[8],
+            micro_thermal_current=e[7],
+            macro_thermal_current=e[8],
         )
 
 
-# ``GroundTruth._arrays()`` concatenated (position, velocity, effort) as one itemgetter over
+# ``GroundTruth.arrays()`` concatenated (position, velocity, effort) as one itemgetter over
 # the fields and a trailing 0.0 (its unused slots), found from ``_arrays`` itself: each field of
 # a probe holds its index + 1, so a 0.0 in the result is an unused slot.
 _PROBE = GroundTruth(*range(1, len(GroundTruth._fields) + 1))
 _TRUTH_ARRAYS = operator.itemgetter(
-    *(int(v) - 1 if v else len(GroundTruth._fields) for v in chain(*_PROBE._arrays()))
+    *(int(v) - 1 if v else len(GroundTruth._fields) for v in chain(*_PROBE.arrays()))
 )
 del _PROBE
 

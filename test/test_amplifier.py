@@ -11,7 +11,7 @@ import pytest
 from plant_helpers import ELECTRICAL_MODELS, nut_holding_voltage, quiet_params
 
 from mm_msgs_py.messages import GroundTruth
-from mm_sim.model.params import InitialConditions, PlantParams
+from mm_sim.model.params import AmplifierParams, InitialConditions, PlantParams
 from mm_sim.model.plant import JointPlant
 
 V_MAX = 27.5
@@ -123,7 +123,12 @@ def test_surge_budget_refills_while_the_current_is_held_at_the_continuous_limit(
 
 @pytest.mark.parametrize("model", ELECTRICAL_MODELS)
 def test_full_budget_allows_a_second_surge_after_the_recovery_time(model: str) -> None:
-    plant = _plant(model, 90.0, NUT_MAX)
+    """The surge budget's own law, the thermal budget off (with it, a motor stalled at the
+    continuous current gets no second surge: test_current_limit)."""
+    plant = JointPlant(
+        quiet_params(model, amplifier=AmplifierParams(thermal_time_constant=0.0)),
+        InitialConditions(link_angle=math.radians(90.0), nut_position=NUT_MAX, payload_mass=2.0),
+    )
     samples = _run(plant, lambda k, gt: (0.0, 100.0), 2600)
     _assert_within_hardware_limits(samples, plant.period)
     above = [k for k, g in enumerate(samples) if abs(g.macro_current) > I_CONT + CURRENT_TOL]

@@ -39,7 +39,7 @@ Clock = pytest.importorskip("rosgraph_msgs.msg").Clock
 
 LAYOUTS = [
     (FEEDBACK_NAMES, 2, 2, 2),
-    (GROUND_TRUTH_NAMES, 7, 7, 7),
+    (GROUND_TRUTH_NAMES, 9, 9, 9),
     (("t", "reference", "error", "mass_estimate", "safety_mode"), 5, 0, 0),  # a ~/state
     (("x",), 1, 0, 0),
     ((), 0, 0, 0),

@@ -69,17 +69,48 @@ def test_a_locked_macro_rotor_at_full_voltage_surges_to_6_a_for_0_2_s_then_holds
     both = drive(plant, 3.0, lambda t: (0.0, sign * AMP.max_voltage))
     assert_within_limits(both, f"{model} locked macro")
     currents = both[:, 1]
-    # the surge is used, not merely avoided: 6 A for 0.2 s, then 3 A until the budget has
-    # refilled (2 s at or below 3 A, AmplifierParams.surge_recovery_time), then 6 A again
+    # the surge is used, not merely avoided: 6 A for 0.2 s, then 3 A for good: the thermal
+    # (I^2 t) budget, at the RMS rating after the surge, allows no second one while the
+    # motor draws its continuous current (the surge budget alone refilled in 2 s)
     magnitude = np.abs(currents)
     assert magnitude.max() == pytest.approx(6.0, abs=1e-6)
     assert longest_run_above(currents, 3.0 + 1e-6) == pytest.approx(0.2, abs=1.5e-3)
-    assert np.mean(magnitude > 3.0 + 1e-6) == pytest.approx(0.4 / 3.0, abs=0.01)  # 2 surges
-    assert magnitude[300:2100] == pytest.approx(3.0, abs=1e-6)  # held at the limit between
+    assert np.mean(magnitude > 3.0 + 1e-6) == pytest.approx(0.2 / 3.0, abs=0.002)  # 1 surge
+    assert magnitude[300:] == pytest.approx(3.0, abs=1e-6)  # held at the limit after it
     assert np.all(np.sign(currents[10:]) == sign)
     status = plant.macro_amplifier.status
     assert status.longest_run_above_continuous <= AMP.surge_duration + 1e-9
     assert status.current_limited_periods > 2900  # the limiter acted in (almost) every period
+    assert status.thermal_limited
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_stalled_motor_draws_no_more_than_its_rms_rating_for_good(model: str):
+    """Without the thermal budget a stalled macro got 6 A for 0.2 s every 2.2 s for ever
+    (20 s RMS 3.42 A). With it, after the first surge from cold the RMS over any later
+    window is the continuous rating, and the bridge's RMS estimate never passes it by more
+    than one period's worth."""
+    plant = JointPlant(PlantParams(electrical_model=model))
+    plant.lock_motor(1, True)
+    currents = drive(plant, 20.0, lambda t: (0.0, AMP.max_voltage))[:, 1]
+    rms = lambda i: float(np.sqrt(np.mean(i**2)))  # noqa: E731
+    assert rms(currents[5000:]) == pytest.approx(3.0, abs=1e-6)
+    assert rms(currents) < 3.05  # the one surge from cold: (36 * 0.2 + 9 * 19.8) / 20
+    assert plant.macro_amplifier.thermal_current < 3.0 * 1.003
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_surge_comes_back_once_the_motor_has_cooled(model: str):
+    """A surge, then 0 A: the thermal estimate decays below its reset level (80 % of the
+    rated I^2) well before the surge budget's 2 s, so the budget sets the next surge."""
+    plant = JointPlant(PlantParams(electrical_model=model))
+    plant.lock_motor(1, True)
+    currents = drive(plant, 4.0, lambda t: (0.0, AMP.max_voltage if t < 0.25 else 0.0))
+    assert np.abs(currents[:, 1]).max() == pytest.approx(6.0, abs=1e-6)
+    status = plant.macro_amplifier.status
+    assert not status.thermal_limited
+    assert status.current_limit == AMP.surge_current
+    assert plant.macro_amplifier.thermal_current < 3.0 * math.exp(-3.75 / (2 * 0.7)) * 1.01
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -388,21 +388,6 @@ def test_scalar_friction_step_equals_the_dense_matrix_step(model_name: str, mode
     assert None in seen_levels and 0 in seen_levels  # sliding and stuck steps both checked
 
 
-@pytest.mark.parametrize("model_name", ELECTRICAL_MODELS)
-def test_the_current_limiters_sensitivity_sees_a_stuck_motors_friction(model_name: str) -> None:
-    """voltage_sensitivity reads the step's matrices: a stuck motor's (A holding the friction's
-    steep slope) responds much less to its voltage within a period than a free one."""
-    stiff = ExponentialIntegrator(with_friction(model_name, macro=(0.05, 0.01)), MASS)
-    free = ExponentialIntegrator(with_friction(model_name), MASS)
-    x = initial_state(stiff.params, math.pi / 2, 0.15)
-    assert stiff.friction_levels(x, PERIOD) == (None, 0)
-    row = MACRO_CURRENT if stiff.params.inductive else THETA_RATE
-    rate_stiff = stiff.voltage_sensitivity(x, PERIOD, THETA_RATE, 1)
-    rate_free = free.voltage_sensitivity(x, PERIOD, THETA_RATE, 1)
-    assert 0.0 < rate_stiff < 0.01 * rate_free  # d/J T = 631: the rate barely answers
-    assert stiff.voltage_sensitivity(x, PERIOD, row, 1) > 0.0
-
-
 # --- the default: no friction, unchanged ---------------------------------------------------------
 
 

@@ -168,7 +168,7 @@ def _feedback() -> MotorFeedback:
 
 def _ground_truth() -> GroundTruth:
     # every field a distinct value, so a swapped slot cannot roundtrip
-    values = [math.pi / (k + 2) * (-1) ** k for k in range(19)]
+    values = [math.pi / (k + 2) * (-1) ** k for k in range(len(GroundTruth._fields) - 1)]
     names = [f for f in GroundTruth._fields if f != "stamp_ns"]
     return GroundTruth(stamp_ns=3_000_000_001, **dict(zip(names, values, strict=True)))
 

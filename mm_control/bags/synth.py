@@ -131,37 +131,7 @@ class RunBagWriter:
             topics.GROUND_TRUTH,
             JOINT_STATE,
             ns,
-            self._joint_state(
-                ns,
-                GROUND_TRUTH_NAMES,
-                [
-                    gt.link_angle,
-                    gt.nut_position,
-                    gt.micro_angle,
-                    gt.macro_angle,
-                    gt.payload_mass,
-                    gt.micro_voltage_applied,
-                    gt.macro_voltage_applied,
-                ],
-                [
-                    gt.link_rate,
-                    gt.nut_rate,
-                    gt.micro_rate,
-                    gt.macro_rate,
-                    0.0,
-                    gt.micro_voltage_command,
-                    gt.macro_voltage_command,
-                ],
-                [
-                    gt.micro_link_torque,
-                    gt.spring_force_on_nut,
-                    gt.micro_current,
-                    gt.macro_current,
-                    0.0,
-                    gt.micro_current_limit,
-                    gt.macro_current_limit,
-                ],
-            ),
+            self._joint_state(ns, GROUND_TRUTH_NAMES, *gt.arrays()),
         )
         if self._diag_every is None:
             self._diag_every = max(1, round(DIAGNOSTIC_PERIOD / step.plant.period))

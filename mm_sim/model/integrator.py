@@ -82,19 +82,21 @@ STUCK_SLOPE = 0.5  # friction slope x step above which A holds (about) that slop
 DIP_BAND = 5.0  # rates within DIP_BAND * omega_eps of 0: where tanh is not yet +-1
 Levels = tuple[int | None, int | None]  # (micro, macro) friction levels (see ``_level``)
 SLIDING: Levels = (None, None)  # neither motor's friction slope in A
+Held = tuple[bool, bool]  # (micro, macro) current held at the amplifier's limit
+FREE: Held = (False, False)
 CACHE_LIMIT = 4096  # step matrices kept at most (about 3 kB each)
 
 
 class _StepMatrices:
     """e^{AT}, T phi_1(AT) B and T phi_2(AT) B for one (mass, T, contact mode), sigma-affine.
 
-    ``pred``, ``corr`` and ``sens`` are the dense matrices (the specification); ``micro`` and
+    ``pred`` and ``corr`` are the dense matrices (the specification); ``micro`` and
     ``macro`` the same numbers regrouped for the scalar step, which skips the structural zeros:
     A is block-triangular, so the macro rows do not depend on sigma nor on the micro motor,
     and the micro rows see the macro motor only through the sigma term.
     """
 
-    __slots__ = ("accel", "corr", "macro", "micro", "n", "pred", "sens")
+    __slots__ = ("accel", "corr", "macro", "micro", "n", "pred")
 
     def __init__(self, A0: np.ndarray, A1: np.ndarray, Bm: np.ndarray, h: float) -> None:
         n = A0.shape[0]
@@ -112,13 +114,6 @@ class _StepMatrices:
         phi2 = n + N_INPUTS
         # corrector columns T phi_2(AT) e_W and e_O, as (w0, w1, o0, o1) lists over the rows
         self.corr = tuple(F[:, phi2 + j].tolist() for j in (2, 3) for F in (F0, F1))
-        # d x_{n+1} / d V for the current limiter: (micro column, macro column), sigma-affine;
-        # Python floats, as everything the scalar step sees (a numpy scalar would spread
-        # through the state and make every later step slower)
-        self.sens = (
-            [(float(F0[i, n]), float(F1[i, n])) for i in range(n)],
-            [(float(F0[i, n + 1]), float(F1[i, n + 1])) for i in range(n)],
-        )
         self.micro, self.macro = _scalar_rows(F0, F1, n)
         # the motor accelerations A x + B u (plus c), for the friction step's dip check:
         # micro (beta, beta', I_m, V_m, sigma theta), macro (theta, theta', I_M, V_M)
@@ -232,6 +227,10 @@ class ExponentialIntegrator:
         self._cache: dict[tuple, _StepMatrices] = {}
         self._last_end: list[float] | None = None
         self.last_modes: tuple[int, int] = (0, 0)  # contact modes of the last step's end
+        # per motor: its current held by the amplifier's limit for the steps to come (set by
+        # the plant's limiter; the held motor's voltage input then carries R I_held in the
+        # quasi-static model and is unused in the inductive one, see ``_linear_model``)
+        self.held: Held = FREE
         self.set_payload_mass(payload_mass)
 
     # --- model ----------------------------------------------------------------------
@@ -276,11 +275,18 @@ class ExponentialIntegrator:
         )
         self._cache.clear()
         self._friction_cache: dict[tuple, _StepMatrices] = {}  # by (h, modes, levels)
-        self._last_key: tuple[float, tuple[int, int]] | None = None
+        self._last_key: tuple[float, tuple[int, int], Held] | None = None
         self._last_mats: _StepMatrices | None = None
 
-    def _linear_model(self, link_contact: bool, nut_contact: bool, levels: Levels = SLIDING):
-        """(A at sigma = 0, d A / d sigma, B) for the given contact mode and friction levels."""
+    def _linear_model(
+        self,
+        link_contact: bool,
+        nut_contact: bool,
+        levels: Levels = SLIDING,
+        held: Held = FREE,
+    ):
+        """(A at sigma = 0, d A / d sigma, B) for the given contact mode, friction levels and
+        held currents (``held``: per motor, its current held by the amplifier's limit)."""
         p, n = self.params, self.n
         mi, ma = p.micro, p.macro
         kg, kG, lead, J, JM = self._kg, self._kG, self._lead, self._J, ma.rotor_inertia
@@ -302,13 +308,21 @@ class ExponentialIntegrator:
             A0[MACRO_CURRENT, THETA_RATE] = -ma.back_emf_constant / ma.inductance
             Bm[MICRO_CURRENT, 0] = 1.0 / mi.inductance
             Bm[MACRO_CURRENT, 1] = 1.0 / ma.inductance
+            # a held current: the bridge's voltage follows the back-EMF, L I' = 0
+            for motor, current in enumerate((MICRO_CURRENT, MACRO_CURRENT)):
+                if held[motor]:
+                    A0[current, :] = 0.0
+                    Bm[current, motor] = 0.0
         else:  # I = (V - k_b w) / R folded into the mechanics
-            A0[BETA_RATE, BETA_RATE] -= (
-                mi.torque_constant * mi.back_emf_constant / (mi.resistance * J)
-            )
-            A0[THETA_RATE, THETA_RATE] -= (
-                ma.torque_constant * ma.back_emf_constant / (ma.resistance * JM)
-            )
+            # (a held current: no back-EMF term; the voltage input carries R I_held)
+            if not held[0]:
+                A0[BETA_RATE, BETA_RATE] -= (
+                    mi.torque_constant * mi.back_emf_constant / (mi.resistance * J)
+                )
+            if not held[1]:
+                A0[THETA_RATE, THETA_RATE] -= (
+                    ma.torque_constant * ma.back_emf_constant / (ma.resistance * JM)
+                )
             Bm[BETA_RATE, 0] = mi.torque_constant / (mi.resistance * J)
             Bm[THETA_RATE, 1] = ma.torque_constant / (ma.resistance * JM)
         # friction level l: 2^l times the friction's steepest slope as viscous damping (a
@@ -331,15 +345,16 @@ class ExponentialIntegrator:
     def _matrices(
         self, h: float, link_mode: int, nut_mode: int, levels: Levels = SLIDING
     ) -> _StepMatrices:
-        key = (h, link_mode != 0, nut_mode != 0, levels)
+        held = self.held
+        key = (h, link_mode != 0, nut_mode != 0, levels, held)
         mats = self._cache.get(key)
         if mats is None:
             if len(self._cache) >= CACHE_LIMIT:  # (friction: sizes x levels; a safety bound)
                 self._cache.clear()
-            mats = _StepMatrices(*self._linear_model(key[1], key[2], levels), h)
+            mats = _StepMatrices(*self._linear_model(key[1], key[2], levels, held), h)
             self._cache[key] = mats
         if levels is SLIDING:  # (the frictionless step's one-entry cache)
-            self._last_key, self._last_mats = (h, (link_mode, nut_mode)), mats
+            self._last_key, self._last_mats = (h, (link_mode, nut_mode), held), mats
         return mats
 
     def friction_levels(self, x: list[float], h: float) -> Levels:
@@ -391,7 +406,11 @@ class ExponentialIntegrator:
         """One ETD2RK step in scalar arithmetic on the rows of ``_scalar_rows`` (the same sums
         as the dense pred / corr mat-vecs without their structural zeros: a numpy mat-vec on
         vectors this small costs more in call overhead than these few dozen products)."""
-        mats = self._last_mats if (h, modes) == self._last_key else self._matrices(h, *modes)
+        mats = (
+            self._last_mats
+            if (h, modes, self.held) == self._last_key
+            else self._matrices(h, *modes)
+        )
         if self._inductive:
             b, bd, t, td, im, iM = x
         else:
@@ -508,7 +527,7 @@ class ExponentialIntegrator:
             k_M = math.ldexp(1.0, l_M)
         else:
             l_M, k_M = None, 0.0
-        key = (h, modes[0], modes[1], l_m, l_M)
+        key = (h, modes[0], modes[1], l_m, l_M, self.held)
         mats = self._friction_cache.get(key)
         if mats is None:
             if len(self._friction_cache) >= CACHE_LIMIT:
@@ -608,9 +627,3 @@ class ExponentialIntegrator:
                 if _may_dip(td, xtd, d_0, d_0 - turn, band):
                     return x_new, math.inf
         return x_new, error
-
-    def voltage_sensitivity(self, x: list[float], h: float, row: int, motor: int) -> float:
-        """d x(t + h)[row] / d V_motor (0 = micro, 1 = macro) of a step from x, linear part."""
-        mats = self._matrices(h, *self.contact_modes(x), self.friction_levels(x, h))
-        g0, g1 = mats.sens[motor][row]
-        return g0 + math.sin(x[BETA] / self._kg) * g1

@@ -107,14 +107,26 @@ class HardStops(Validated):
 
 @dataclass(frozen=True)
 class AmplifierParams(Validated):
-    """Voltage-mode H-bridge with current limiting (report section 2-3-1, table 5-3).
+    """Voltage-mode H-bridge with an analogue current limit (report section 2-3-1, table 5-3).
 
-    Surge budget law: the bridge may drive up to ``surge_current`` while its surge budget lasts.
-    The budget (full = ``surge_duration`` seconds) drains at 1 s/s while |I| > continuous_current
-    and refills at surge_duration / surge_recovery_time s/s while |I| <= continuous_current. When
-    less than one control period of budget is left, the limit falls to ``continuous_current`` and
-    stays there until the budget is full again (hysteresis, so the bridge does not chatter
-    between limits). So no run above the continuous current lasts longer than surge_duration.
+    The limit acts continuously: while the commanded voltage would drive |I| past the limit in
+    force, the bridge holds |I| at it, V = R I_lim + k_b w(t) (so L I' = 0), and gives the
+    command back as soon as it would lower |I| (``JointPlant`` integrates both phases inside
+    a period). The limit in force is chosen per period:
+
+    * surge budget: up to ``surge_current`` while the budget lasts. The budget (full =
+      ``surge_duration`` seconds) drains at 1 s/s for the time |I| > continuous_current and
+      refills at surge_duration / surge_recovery_time s/s for the rest. When less than one
+      control period of budget is left, the limit falls to ``continuous_current`` and stays
+      there until the budget is full again (hysteresis). The report gives the 6 A for 0.2 s;
+      the 2 s recovery is this model's choice, not the report's: it only spaces the surges,
+      the RMS rating is the thermal budget's.
+    * thermal (I^2 t) budget: the RMS estimate I_th, I_th^2' = (I^2 - I_th^2) / tau_th, may not
+      pass ``continuous_current`` (the RMS rating): when it reaches it the limit falls to
+      ``continuous_current`` until I_th^2 is back below ``thermal_reset_level`` times
+      continuous_current^2. The default tau_th, 0.7 s, is derived: from cold, at
+      surge_current, I_th reaches the rating after tau_th ln(I_s^2 / (I_s^2 - I_c^2)) = 0.2 s,
+      the surge duration. 0 switches the thermal budget off.
     """
 
     max_voltage: float = quantity(27.5, "V", 0.1, 1e3, "supply: output clamped to +-max")
@@ -122,8 +134,14 @@ class AmplifierParams(Validated):
     surge_current: float = quantity(6.0, "A", 1e-3, 200.0, "max. surge current")
     surge_duration: float = quantity(0.2, "s", 0.0, 10.0, "longest surge")
     surge_recovery_time: float = quantity(2.0, "s", 1e-3, 1e3, "time to refill an empty budget")
+    thermal_time_constant: float = quantity(
+        0.7, "s", 0.0, 1e4, "tau_th of the I^2 t (RMS) estimate; 0 = no thermal budget"
+    )
+    thermal_reset_level: float = quantity(
+        0.8, "", 0.0, 1.0, "surge allowed again below this share of the rated I^2"
+    )
     overcurrent_trip_current: float = quantity(
-        0.0, "A", 0.0, 1e3, "a period ending above this trips the bridge (latched); 0 = never"
+        0.0, "A", 0.0, 1e3, "a period whose peak |I| passes this trips the bridge; 0 = never"
     )
 
     def check_consistency(self) -> None:

@@ -7,11 +7,11 @@
         .set_payload_mass(m)   a pick or place: the state does not jump
 
 Each period: the bridges clamp the commands (NaN -> 0 V); the integrator advances the state
-with those voltages; if a current ends the period beyond the bridge's limit, the applied
-voltage is lowered to the value at which it ends exactly at the limit (Newton on the
-integrator's exact voltage-to-current gain; in the quasi-static model the current at the start
-of the period is bounded too), and the period is integrated again. Then the surge budgets are
-booked and the sensors sampled. ROS-free; the node in ``plant_node.py`` wraps it.
+with those voltages; a period whose currents come near a limit is integrated again with the
+limit acting at every instant inside it (``current_limit.CurrentLimiter``: the current held at
+the limit while the command would drive it past, the voltage then following the back-EMF).
+Then the bridges book what the current did (surge and thermal budgets) and the sensors
+sample. ROS-free; the node in ``plant_node.py`` wraps it.
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from functools import partial
 import numpy as np
 
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
-from mm_msgs_py.validation import ParameterError, check_value, spec_of
+from mm_msgs_py.validation import check_value, spec_of
 from mm_sim.model.amplifier import HBridge
+from mm_sim.model.current_limit import CurrentLimiter, MotorPeriod, time_share_above
 from mm_sim.model.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
 from mm_sim.model.integrator import ExponentialIntegrator
 from mm_sim.model.params import InitialConditions, PlantParams
@@ -43,15 +44,15 @@ TRUTH_SAMPLE = (
     "macro_voltage_applied",
     "micro_current_limit",
     "macro_current_limit",
+    "micro_current_peak",
+    "macro_current_peak",
+    "micro_time_above_continuous",
+    "macro_time_above_continuous",
+    "micro_thermal_current",
+    "macro_thermal_current",
 )
 # A GroundTruth from its 20 fields in order, skipping the NamedTuple's keyword parsing
 _new_ground_truth = partial(tuple.__new__, GroundTruth)
-LIMIT_ITERATIONS = 4
-LIMIT_RTOL = 1e-9  # a current this close to the limit counts as at the limit
-# A limited period ends just inside the limit, never a rounding error above it: a current
-# read as 3.0000000001 A would be a run above the continuous limit to anyone checking.
-_OVER_LIMIT = 1.0
-_LIMIT_TARGET = 1.0 - LIMIT_RTOL
 
 
 @dataclass
@@ -132,6 +133,11 @@ class JointPlant:
             micro=RatingMonitor(params.micro.rated_speed, params.micro.rated_torque),
             macro=RatingMonitor(params.macro.rated_speed, params.macro.rated_torque),
         )
+        self._limiter = CurrentLimiter(params, self._integrator)
+        self._continuous = params.amplifier.continuous_current
+        # the last period's peak |I| and time above the continuous current (micro, macro)
+        self._period_books = (0.0, 0.0, 0.0, 0.0)
+        self._end_currents = (0.0, 0.0)
         self._locked: list[float | None] = [None, None]  # stuck rotors: the angle they hold
         self._any_locked = False
         self._applied = (0.0, 0.0)
@@ -190,31 +196,39 @@ class JointPlant:
         h, x0 = self.period, self._x
         micro_amp, macro_amp = self.micro_amplifier, self.macro_amplifier
         # the bridges: clamp the commands; the current limits in force
-        v_m = clamped_m = micro_amp.command(v_micro)
-        v_M = clamped_M = macro_amp.command(v_macro)
+        v_m = micro_amp.command(v_micro)
+        v_M = macro_amp.command(v_macro)
         lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
-        # the period (again if a current ends it beyond its limit), then any seized rotor
-        if self._any_locked:
-            x, v_m, v_M, i_m, i_M = self._step_locked(x0, v_m, v_M, lim_m, lim_M)
-        elif self._inductive:
+        tripped = micro_amp.status.tripped or macro_amp.status.tripped
+        limiter = self._limiter
+        x = None
+        if not (self._any_locked or tripped):
             x = self._integrator.step(x0, v_m, v_M, h)
-            i_m, i_M = x[MICRO_CURRENT], x[MACRO_CURRENT]
-        else:  # the algebraic current jumps with V: bound it at the start too
-            kb_m, R_m, kb_M, R_M = self._electrics
-            v_m = _bound(v_m, kb_m * x0[BETA_RATE], R_m * lim_m)
-            v_M = _bound(v_M, kb_M * x0[THETA_RATE], R_M * lim_M)
-            x = self._integrator.step(x0, v_m, v_M, h)
-            i_m = (v_m - kb_m * x[BETA_RATE]) / R_m  # = self._currents, inline
-            i_M = (v_M - kb_M * x[THETA_RATE]) / R_M
-        if abs(i_m) > lim_m * _OVER_LIMIT or abs(i_M) > lim_M * _OVER_LIMIT:
-            x, v_m, v_M, i_m, i_M = self._limit_currents(x0, x, v_m, v_M, i_m, i_M)
+            if not limiter.is_near(x0, x, (v_m, v_M), (lim_m, lim_M)):
+                self._free_period(x0, x, v_m, v_M)
+                books = None
+            else:
+                x, books = limiter.resolved_period(
+                    x0, (v_m, v_M), (lim_m, lim_M), (False, False), free_step=x
+                )
+        elif self._any_locked:
+            x, books = self._step_locked(x0, (v_m, v_M), (lim_m, lim_M))
+        else:
+            trips = (micro_amp.status.tripped, macro_amp.status.tripped)
+            x, books = limiter.resolved_period(x0, (v_m, v_M), (lim_m, lim_M), trips)
+        if books is not None:
+            micro, macro = books
+            self._book_period(micro, macro)
+            v_m, v_M = micro.applied, macro.applied
+            sense_m, sense_M = micro.end_voltage, macro.end_voltage
+        else:
+            sense_m, sense_M = v_m, v_M
+        i_m, i_M = self._end_currents
         self._x = x
         self._applied = (v_m, v_M)
         self._commanded = (v_micro, v_macro)
         self.step_index += 1
-        # the books: surge budgets, ratings and contacts; then the sample
-        micro_amp.end_period(i_m, v_m != clamped_m)
-        macro_amp.end_period(i_M, v_M != clamped_M)
+        # the books: ratings and contacts; then the sample
         st = self.status
         kt_m, kt_M = self._torque_constants
         st.micro.book(x[BETA_RATE], kt_m * i_m, h)
@@ -222,8 +236,39 @@ class JointPlant:
         if self._in_contact or self._integrator.last_modes != (0, 0):
             self._book_contacts()
         self.feedback = self._sensors.sample(
-            self.step_index * self.period_ns, x[BETA], x[THETA], v_m, v_M, i_m, i_M
+            self.step_index * self.period_ns, x[BETA], x[THETA], sense_m, sense_M, i_m, i_M
         )
+
+    def _free_period(self, x0: list[float], x: list[float], v_m: float, v_M: float) -> None:
+        """Book a period far from the limits: the currents at its ends, linear in between."""
+        h, cont = self.period, self._continuous
+        if self._inductive:
+            i0_m, i0_M, i_m, i_M = x0[MICRO_CURRENT], x0[MACRO_CURRENT], x[4], x[5]
+        else:  # the algebraic current jumps with V at the start: I = (V - k_b w) / R
+            kb_m, R_m, kb_M, R_M = self._electrics
+            i0_m, i_m = (v_m - kb_m * x0[BETA_RATE]) / R_m, (v_m - kb_m * x[BETA_RATE]) / R_m
+            i0_M, i_M = (v_M - kb_M * x0[THETA_RATE]) / R_M, (v_M - kb_M * x[THETA_RATE]) / R_M
+        peak_m, peak_M = max(abs(i0_m), abs(i_m)), max(abs(i0_M), abs(i_M))
+        above_m = h * time_share_above(i0_m, i_m, cont) if peak_m > cont else 0.0
+        above_M = h * time_share_above(i0_M, i_M, cont) if peak_M > cont else 0.0
+        self.micro_amplifier.end_period(
+            peak_m, above_m, 0.5 * h * (i0_m * i0_m + i_m * i_m), False, abs(i_m) > cont
+        )
+        self.macro_amplifier.end_period(
+            peak_M, above_M, 0.5 * h * (i0_M * i0_M + i_M * i_M), False, abs(i_M) > cont
+        )
+        self._period_books = (peak_m, peak_M, above_m, above_M)
+        self._end_currents = (i_m, i_M)
+
+    def _book_period(self, micro: MotorPeriod, macro: MotorPeriod) -> None:
+        """Book a period the limiter resolved."""
+        cont = self._continuous
+        for amp, b in ((self.micro_amplifier, micro), (self.macro_amplifier, macro)):
+            amp.end_period(
+                b.peak, b.above, b.square_integral, b.limited, abs(b.end_current) > cont
+            )
+        self._period_books = (micro.peak, macro.peak, micro.above, macro.above)
+        self._end_currents = (micro.end_current, macro.end_current)
 
     # --- outputs ----------------------------------------------------------------------
     @property
@@ -251,7 +296,9 @@ class JointPlant:
     def ground_truth(self) -> GroundTruth:
         """The present sample's GroundTruth (analysis only): ``truth_sample`` and what follows
         from it, and the commands."""
-        beta, beta_rate, theta, theta_rate, i_m, i_M, m, v_m, v_M, lim_m, lim_M = self.truth_sample
+        (beta, beta_rate, theta, theta_rate, i_m, i_M, m, v_m, v_M, lim_m, lim_M, *period) = (
+            self.truth_sample
+        )
         kg, lead, kG, link_torque_constant = self._truth_constants
         phi = beta / kg  # Transmission.link_angle and nut_position, written out
         a = lead * theta / kG
@@ -277,6 +324,7 @@ class JointPlant:
                 float(self._commanded[1]),
                 lim_m,
                 lim_M,
+                *period,
             )
         )
 
@@ -284,16 +332,15 @@ class JointPlant:
     def truth_sample(self) -> tuple[float, ...]:
         """The present sample's true numbers a recorder reads every period, the fields
         ``TRUTH_SAMPLE`` names in that order: the state, the currents, the payload, the applied
-        voltages and the current limits (``ground_truth`` builds on it; ``truth_columns``
+        voltages (means over the period), the current limits in force for the next period,
+        and the period's peak |I|, time above the continuous current and the bridges'
+        thermal RMS currents (``ground_truth`` builds on it; ``truth_columns``
         turns the samples of a run into the GroundTruth columns that follow from them)."""
         x = self._x
         v_m, v_M = self._applied
-        if self._inductive:
-            i_m, i_M = x[MICRO_CURRENT], x[MACRO_CURRENT]
-        else:  # = self._currents, inline
-            kb_m, R_m, kb_M, R_M = self._electrics
-            i_m = (v_m - kb_m * x[BETA_RATE]) / R_m
-            i_M = (v_M - kb_M * x[THETA_RATE]) / R_M
+        i_m, i_M = self._end_currents
+        peak_m, peak_M, above_m, above_M = self._period_books
+        micro_amp, macro_amp = self.micro_amplifier, self.macro_amplifier
         return (
             x[BETA],
             x[BETA_RATE],
@@ -304,12 +351,18 @@ class JointPlant:
             self._integrator.payload_mass,
             v_m,
             v_M,
-            self.micro_amplifier.status.current_limit,
-            self.macro_amplifier.status.current_limit,
+            micro_amp.status.current_limit,
+            macro_amp.status.current_limit,
+            peak_m,
+            peak_M,
+            above_m,
+            above_M,
+            micro_amp.thermal_current,
+            macro_amp.thermal_current,
         )
 
     def truth_columns(self, samples: np.ndarray) -> dict[str, np.ndarray]:
-        """The GroundTruth columns of stacked ``truth_sample`` rows (N, 11), by field name:
+        """The GroundTruth columns of stacked ``truth_sample`` rows (N, 17), by field name:
         those of ``TRUTH_SAMPLE`` and the joint coordinates and link torque computed from them
         as ``ground_truth`` computes them, the same operations elementwise (IEEE arithmetic:
         the same numbers)."""
@@ -324,56 +377,31 @@ class JointPlant:
 
     # --- internals ----------------------------------------------------------------------
     def _step_locked(
-        self, x0: list[float], v_m: float, v_M: float, lim_m: float, lim_M: float
-    ) -> tuple[list[float], float, float, float, float]:
-        """A period with a seized rotor. The integrator does not know a rotor is held, so its
-        current is not the stalled motor's: a locked motor's voltage is bounded first by its
-        own stall law (no back-EMF), then a free motor's by the integrator as usual, then the
-        held angles and the stall currents are imposed (x, v_m, v_M, i_m, i_M)."""
-        volts, limits = [v_m, v_M], (lim_m, lim_M)
-        kb_R = self._electrics
+        self, x0: list[float], commands: tuple[float, float], limits: tuple[float, float]
+    ) -> tuple[list[float], list[MotorPeriod]]:
+        """A period with a seized rotor. The integrator does not know a rotor is held: a locked
+        motor's current follows its own stall law (no back-EMF, ``stalled_period``), a free
+        motor's the limiter as usual; then the held angles and the stall currents are
+        imposed."""
+        limiter = self._limiter
+        trips = (self.micro_amplifier.status.tripped, self.macro_amplifier.status.tripped)
+        free = (self._locked[0] is None, self._locked[1] is None)
+        stalls = {}
         for motor in (0, 1):
-            if self._locked[motor] is not None:
-                volts[motor] = self._stall_bounded(x0, motor, volts[motor], limits[motor])
-            elif not self._inductive:  # a free motor's algebraic current, bounded at the start
-                kb, R = kb_R[2 * motor], kb_R[2 * motor + 1]
-                rate = x0[(BETA_RATE, THETA_RATE)[motor]]
-                volts[motor] = _bound(volts[motor], kb * rate, R * limits[motor])
-        x = self._integrator.step(x0, volts[0], volts[1], self.period)
-        i_m, i_M = self._currents(x, *volts)
-        # only a free motor's integrated current is its real one (a held one's is set below)
-        over_m = self._locked[0] is None and abs(i_m) > lim_m * _OVER_LIMIT
-        over_M = self._locked[1] is None and abs(i_M) > lim_M * _OVER_LIMIT
-        if over_m or over_M:
-            x, volts[0], volts[1], i_m, i_M = self._limit_currents(
-                x0, x, volts[0], volts[1], i_m, i_M, (over_m, over_M)
-            )
-        x = self._hold_locked(x0, x, (volts[0], volts[1]))
-        i_m, i_M = self._currents(x, *volts)
-        return x, volts[0], volts[1], i_m, i_M
+            if not free[motor]:
+                i0 = x0[(MICRO_CURRENT, MACRO_CURRENT)[motor]] if self._inductive else 0.0
+                stalls[motor] = limiter.stalled_period(
+                    motor, i0, commands[motor], limits[motor], trips[motor]
+                )
+        x, books = limiter.resolved_period(x0, commands, limits, trips, free)
+        for motor, book in stalls.items():
+            books[motor] = book
+        return self._hold_locked(x, books), books
 
-    def _stall_bounded(self, x0: list[float], motor: int, v: float, lim: float) -> float:
-        """v bounded so that a stalled motor's current ends the period within +-lim.
-
-        Stalled, I(h) = V/R (1 - e) + I0 e with e = exp(-h R/L) (inductive), or I = V/R
-        (quasi-static, e = 0): increasing in V, so the bound is an interval of V."""
-        m = self.params.micro if motor == 0 else self.params.macro
-        i0, decay = 0.0, 0.0
-        if self._inductive:
-            i0 = x0[(MICRO_CURRENT, MACRO_CURRENT)[motor]]
-            decay = math.exp(-self.period / m.electrical_time_constant)
-        scale = m.resistance / (1.0 - decay)
-        lim *= _LIMIT_TARGET
-        return min(max(v, scale * (-lim - i0 * decay)), scale * (lim - i0 * decay))
-
-    def _hold_locked(
-        self, x0: list[float], x: list[float], volts: tuple[float, float]
-    ) -> list[float]:
-        """A locked rotor: angle held, rate 0, and (inductive) its current as a stalled motor's
-        over the period, I = V/R + (I0 - V/R) e^{-h R/L}: no back-EMF, so the back-EMF
-        velocity the amplifier measures is (V - R I)/k_b = L I'/k_b, near 0."""
+    def _hold_locked(self, x: list[float], books: list[MotorPeriod]) -> list[float]:
+        """A locked rotor: angle held, rate 0, and (inductive) its current the stalled one:
+        no back-EMF, so the back-EMF velocity the amplifier measures is near 0."""
         x = list(x)
-        motors = (self.params.micro, self.params.macro)
         states = ((BETA, BETA_RATE, MICRO_CURRENT), (THETA, THETA_RATE, MACRO_CURRENT))
         for motor, (angle, rate, current) in enumerate(states):
             held = self._locked[motor]
@@ -381,10 +409,7 @@ class JointPlant:
                 continue
             x[angle], x[rate] = held, 0.0
             if self._inductive:
-                m, v = motors[motor], volts[motor]
-                stall = v / m.resistance
-                decay = math.exp(-self.period / m.electrical_time_constant)
-                x[current] = stall + (x0[current] - stall) * decay
+                x[current] = books[motor].end_current
         return x
 
     def _currents(self, x: list[float], v_m: float, v_M: float) -> tuple[float, float]:
@@ -392,54 +417,6 @@ class JointPlant:
             return x[MICRO_CURRENT], x[MACRO_CURRENT]
         kb_m, R_m, kb_M, R_M = self._electrics
         return (v_m - kb_m * x[BETA_RATE]) / R_m, (v_M - kb_M * x[THETA_RATE]) / R_M
-
-    def _limit_currents(
-        self,
-        x0: list[float],
-        x: list[float],
-        v_m: float,
-        v_M: float,
-        i_m: float,
-        i_M: float,
-        free: tuple[bool, bool] = (True, True),
-    ) -> tuple[list[float], float, float, float, float]:
-        """A current ended the period beyond its limit: lower that voltage and integrate the
-        period again, until both end within the limits (x, v_m, v_M, i_m, i_M). Only the
-        motors in ``free`` are limited here (a seized one is bounded by ``_stall_bounded``)."""
-        h = self.period
-        lim_m = self.micro_amplifier.status.current_limit
-        lim_M = self.macro_amplifier.status.current_limit
-        for _ in range(LIMIT_ITERATIONS):
-            over_m = free[0] and abs(i_m) > lim_m * _OVER_LIMIT
-            over_M = free[1] and abs(i_M) > lim_M * _OVER_LIMIT
-            if not (over_m or over_M):
-                break
-            if over_m:
-                v_m = self._limited_voltage(x0, 0, v_m, i_m, lim_m)
-            if over_M:
-                v_M = self._limited_voltage(x0, 1, v_M, i_M, lim_M)
-            x = self._integrator.step(x0, v_m, v_M, h)
-            i_m, i_M = self._currents(x, v_m, v_M)
-        return x, v_m, v_M, i_m, i_M
-
-    def _limited_voltage(
-        self, x0: list[float], motor: int, v: float, i: float, lim: float
-    ) -> float:
-        """The voltage at which the current ends the period at +-lim (one Newton step)."""
-        p, h = self.params, self.period
-        m = p.micro if motor == 0 else p.macro
-        if p.inductive:
-            gain = self._integrator.voltage_sensitivity(
-                x0, h, (MICRO_CURRENT, MACRO_CURRENT)[motor], motor
-            )
-        else:  # I = (V - k_b w) / R
-            dw = self._integrator.voltage_sensitivity(x0, h, (BETA_RATE, THETA_RATE)[motor], motor)
-            gain = (1.0 - m.back_emf_constant * dw) / m.resistance
-        if gain <= 0.0:
-            raise ParameterError(f"non-positive voltage-to-current gain {gain} (motor {motor})")
-        v_new = v + (math.copysign(lim * _LIMIT_TARGET, i) - i) / gain
-        v_max = p.amplifier.max_voltage
-        return min(max(v_new, -v_max), v_max)
 
     def _book_contacts(self) -> None:
         """The contact flags and times of the period that just ended (called while in contact
@@ -452,12 +429,3 @@ class JointPlant:
         if nut:
             c.nut_contact_time += h
         self._in_contact = link != 0 or nut != 0
-
-
-def _bound(v: float, center: float, half_width: float) -> float:
-    """v clamped to center +- half_width (comparisons: cheaper than min(max()) per period)."""
-    if v > center + half_width:
-        return center + half_width
-    if v < center - half_width:
-        return center - half_width
-    return v
