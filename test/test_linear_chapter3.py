@@ -94,3 +94,41 @@ def test_margins_of_the_design_loops(loops):
     for loop in loops:
         for m in loop.margins.values():
             assert m.phase_margin_deg > 45.0 and m.stability_margin > 0.5
+
+
+@pytest.mark.parametrize(
+    ("tf", "response"),
+    [
+        (([1.0], [1.0, -1.0]), "unstable"),  # 1/(s - 1): diverges
+        (([4.0], [1.0, 0.0, 4.0]), "undamped"),  # 4/(s^2 + 4): oscillates for ever
+        (([0.0], [1.0, 0.0, 0.0]), "no response"),  # G = 0
+        (([1.0], [1.0, 1e-3]), "too slow"),  # tau = 1000 s in a 20 s window
+    ],
+)
+def test_step_metrics_say_what_a_response_without_settling_figures_does(tf, response):
+    import control as ct
+
+    m = chapter3.step_metrics(ct.tf(*tf))
+    assert m.response == response
+    assert m.settling_time == np.inf and np.isnan(m.overshoot) and np.isnan(m.rise_time)
+    assert not m.meets()
+
+
+@pytest.mark.parametrize("angle", [0.0, 180.0])
+def test_at_the_rest_angles_the_nut_has_no_lever_on_the_link(angle):
+    op = chapter3.design_point(1.0, angle * DEG)
+    assert chapter3.nut_has_no_lever(op)
+    tfs = chapter3.transfer_functions(op)
+    # m l^2 phi'' = tau: no gravity or spring term left, and F reaches phi not at all
+    assert np.allclose(tfs["phi/tau"].den[0][0], [0.16, 0.0, 0.0], rtol=0, atol=1e-15)
+    assert not np.any(tfs["phi/F"].num[0][0])
+    for loop in chapter3.design_claim(op).values():
+        assert np.all(loop.poles == 0) and loop.metrics.response == "no response"
+        assert not loop.meets_claim
+    rl = chapter3.root_locus(op)
+    assert np.all(rl.loci == 0) and np.isnan(rl.gains_meeting_boundary[0])
+    # the micro loop still acts: Tracking/Compensating's phi settles (its nut integrator,
+    # which phi never sees, is the closed loop's pole at s = 0)
+    loop = schemes.scheme_loop("tracking_compensating", "section", op)
+    assert loop.step.response == "settles" and loop.step.settling_time < 2.0
+    assert abs(loop.poles.real).min() < 1e-12 and not loop.stable

@@ -96,3 +96,95 @@ def test_the_plots_and_the_report_figures(capsys, tmp_path):
         "3-4",
     ]
     assert all(p.stat().st_size > 20_000 for p in pngs)
+
+
+def _strict_loads(text: str):
+    """json.loads refusing NaN and Infinity (which Python's parser accepts by default)."""
+
+    def refuse(name: str):
+        raise ValueError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def _pointer(doc, pointer: str):
+    for token in pointer.split("/")[1:]:
+        token = token.replace("~1", "/").replace("~0", "~")
+        doc = doc[int(token)] if isinstance(doc, list) else doc[token]
+    return doc
+
+
+@pytest.mark.parametrize(("angle", "words"), [("0", "upright"), ("180", "hanging")])
+def test_the_rest_angles_at_the_balance_point_report_a_nut_without_lever(capsys, angle, words):
+    code, out, err = run(
+        capsys,
+        "--angle",
+        angle,
+        "--electrical",
+        "quasi_static",
+        "--controller",
+        "config/controllers.yaml",
+    )
+    assert code == 0, err
+    assert f"phi = {angle} deg, a = 0.0920 m (balance" in out, words
+    assert f"at {angle} deg the nut has no lever on the link" in out
+    assert "root locus (figure 3-2): both poles at s = 0 for every k_p" in out
+    pd_rows = [line for line in out.splitlines() if line.startswith("derivative on")]
+    assert len(pd_rows) == 2  # the PD's two readings: both poles at the origin, no response
+    for row in pd_rows:
+        cells = [c.strip() for c in row.split("|")]
+        assert cells[1] == "0, 0" and cells[3] == "inf"
+        assert cells[-1] == "NOT met (no response: phi does not move)"
+    assert "phi/tau  = 1 / (0.16 s^2)" in out  # m l^2 phi'' = tau: no gravity term
+
+
+def test_json_to_stdout_is_strict_json_alone(capsys):
+    code, out, err = run(
+        capsys,
+        "--angle",
+        "180",
+        "--electrical",
+        "quasi_static",
+        "--controller",
+        "config/controllers.yaml",
+        "--json",
+        "-",
+    )
+    assert code == 0, err
+    data = _strict_loads(out)  # stdout is one JSON document and nothing else
+    pd = data["chapter3"]["section_3_2"]["measurement"]
+    assert pd["response"] == "no response" and pd["settling_time"] is None
+    assert data["chapter3"]["root_locus"]["nut_has_lever"] is False
+    nf = data["non_finite"]
+    assert nf["/chapter3/section_3_2/measurement/settling_time"] == "inf"
+    assert nf["/chapter3/section_3_2/measurement/overshoot"] == "nan"
+    assert "-inf" in nf.values()  # a lower gain margin that does not exist
+    assert all(_pointer(data, p) is None for p in nf)
+    assert "RFC 6901" in data["non_finite_note"]
+
+
+def test_the_simplified_models_header_names_no_electrics(capsys):
+    code, out, _ = run(
+        capsys,
+        "--model",
+        "simplified",
+        "--electrical",
+        "inductive",
+        "--controller",
+        "config/controllers.yaml",
+    )
+    assert code == 0
+    header = out.splitlines()[0]
+    assert header == (
+        "mm_arm linear: m = 1 kg, phi = 60 deg, a = 0.0920 m (simplified model, eq. 3-1, no "
+        "electrics; section 2-5 and the FL loop on the full model: inductive)"
+    )
+
+
+def test_the_report_figures_refuse_the_options_of_an_operating_point(capsys, tmp_path):
+    code, out, err = run(
+        capsys, "--figures", "report", "--mass", "2", "--angle", "90", "-o", str(tmp_path)
+    )
+    assert code == 2 and out == ""
+    assert "--mass, --angle do not apply to it" in err and "--plots DIR" in err
+    assert not any(tmp_path.iterdir())

@@ -27,6 +27,13 @@ zero of the PD in the closed loop:
 
 The design claim (k_p = 0.3: settling < 1.5 s, overshoot < 5 % at 60 deg, 1 kg) is checked on
 both; the 1.5 s boundary of figure 3-2 is the line Re(s) = -4/1.5 (2 % settling ~ 4/sigma).
+
+At the rest angles phi_e = 0 (upright) and pi (hanging) the nut has no lever on the link:
+d tau/d a = -k r sin(phi_e) = 0, and at a* the unbalance (k a r - m g l) is zero too, so eq. 3-1
+linearizes to m l^2 phi'' = tau with no gravity (nor spring) term: z = 0, G(s) = 0. The PD on
+the nut then cannot move the link: both closed-loop poles stay at s = 0 for every k_p (the root
+locus is one point) and the step response is flat, which ``StepMetrics.response`` says ("no
+response") instead of settling figures.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from mm_control.design.linearization import (
     DEG,
     OperatingPoint,
     SimplifiedParams,
+    exact_sin,
     operating_point,
     sort_eigenvalues,
 )
@@ -67,9 +75,13 @@ def settling_boundary(settling_time: float = SETTLING_SPEC) -> float:
 
 
 def _z(op: OperatingPoint, sp: SimplifiedParams) -> float:
-    return (
-        sp.spring_stiffness * sp.spring_radius * math.sin(op.phi) / (op.mass * sp.link_length**2)
-    )
+    lever = sp.spring_stiffness * sp.spring_radius * exact_sin(op.phi)
+    return lever / (op.mass * sp.link_length**2)
+
+
+def nut_has_no_lever(op: OperatingPoint) -> bool:
+    """At 0 and 180 deg the nut's position exerts no torque on the link (z = 0)."""
+    return exact_sin(op.phi) == 0.0
 
 
 def transfer_functions(
@@ -79,7 +91,7 @@ def transfer_functions(
     sp = sp or SimplifiedParams()
     k, r, ell = sp.spring_stiffness, sp.spring_radius, sp.link_length
     J = op.mass * ell * ell
-    rs = r * math.sin(op.phi)
+    rs = r * exact_sin(op.phi)
     den = [J, 0.0, -k * rs * rs]
     return {
         "phi/tau": ct.tf([1.0], den),
@@ -99,17 +111,31 @@ def pd_controller(kp: float = DESIGN_KP, ratio: float = DESIGN_RATIO) -> ct.Tran
     return ct.tf([-kp * ratio, -kp], [1.0])
 
 
+STEP_RESPONSES = ("settles", "unstable", "undamped", "no response", "too slow")
+
+
 @dataclass(frozen=True)
 class StepMetrics:
-    """Of a unit step: 2 % settling time [s], overshoot [%], rise time (10-90 %) [s]."""
+    """Of a unit step: 2 % settling time [s], overshoot [%], rise time (10-90 %) [s], peak, and
+    what the response does. ``response``: "settles" (the figures are python-control's
+    step_info), "unstable" (a pole in the right half plane: it diverges), "undamped" (a pole on
+    the imaginary axis, none to the right: it oscillates or drifts for ever), "no response" (the
+    output does not move: a zero transfer function), "too slow" (stable, but not within 90 %
+    of its final value by the end of the window). For all but "settles" the settling time is
+    inf and overshoot and rise time are NaN (undefined); the peak is max |y| in the window."""
 
     settling_time: float
     overshoot: float
     rise_time: float
     peak: float
+    response: str = "settles"
 
     def meets(self, settling: float = SETTLING_SPEC, overshoot: float = OVERSHOOT_SPEC) -> bool:
-        return self.settling_time < settling and self.overshoot < overshoot
+        return (
+            self.response == "settles"
+            and self.settling_time < settling
+            and self.overshoot < overshoot
+        )
 
 
 def step_response(
@@ -127,11 +153,36 @@ def step_response(
     return np.arange(n) * dt, y
 
 
+def _step_kind(sys: ct.LTI, y: np.ndarray) -> tuple[str, float]:
+    """What a step response does (one of ``STEP_RESPONSES``) and its final value, from the
+    minimal realization (a mode the output never sees, such as a controller's integrator whose
+    output has no lever on it, does not count): a pole with a real part within 1e-9 |p| (at
+    least 1e-12 1/s) of zero counts as on the imaginary axis."""
+    if not np.any(np.abs(y) > 0.0):
+        return "no response", 0.0
+    minimal = ct.minreal(ct.tf(sys), tol=1e-7, verbose=False)
+    poles = np.asarray(ct.poles(minimal), dtype=complex)
+    tol = 1e-9 * np.maximum(np.abs(poles), 1e-3)
+    if np.any(poles.real > tol):
+        return "unstable", math.nan
+    if np.any(poles.real >= -tol):
+        return "undamped", math.nan
+    final = float(np.real(ct.dcgain(sys)))
+    if not math.isfinite(final):
+        final = float(np.real(ct.dcgain(minimal)))
+    if not (math.isfinite(final) and final != 0.0 and np.any(y / final >= 0.9)):
+        return "too slow", final
+    return "settles", final
+
+
 def step_metrics(sys: ct.LTI, t_end: float = 20.0, dt: float = 5e-4) -> StepMetrics:
     """Step metrics of a SISO system (python-control's step_info on our exact response:
-    the 2 % band, rise 10-90 %)."""
+    the 2 % band, rise 10-90 %), or what the response does where they do not exist."""
     t, y = step_response(sys, t_end, dt)
-    info = ct.step_info(y, T=t, yfinal=float(ct.dcgain(sys)), SettlingTimeThreshold=SETTLING_BAND)
+    kind, final = _step_kind(sys, y)
+    if kind != "settles":
+        return StepMetrics(math.inf, math.nan, math.nan, float(np.max(np.abs(y))), kind)
+    info = ct.step_info(y, T=t, yfinal=final, SettlingTimeThreshold=SETTLING_BAND)
     return StepMetrics(
         float(info["SettlingTime"]),
         float(info["Overshoot"]),
@@ -239,19 +290,23 @@ def root_locus(
     op = op or design_point()
     z = _z(op, sp or SimplifiedParams())
     if gains is None:  # log-spaced, dense around the break-in gain 4/(ratio^2 z)
-        k_in = 4.0 / (ratio * ratio * z)
-        gains = np.unique(
-            np.concatenate([np.logspace(-4, 2, 600), np.linspace(0.5, 2, 400) * k_in])
-        )
+        gains = np.logspace(-4, 2, 600)
+        if z != 0.0:
+            k_in = 4.0 / (ratio * ratio * z)
+            gains = np.unique(np.concatenate([gains, np.linspace(0.5, 2, 400) * k_in]))
     k = np.asarray(gains, dtype=float)
-    loop = ct.tf([z * ratio, z], [1.0, 0.0, 0.0])  # G C_M / k_p (both signs cancel)
-    data = ct.root_locus_map(loop, gains=k)
+    if z == 0.0:  # 0 or 180 deg: G(s) = 0, s^2 = 0 for every gain (see the module docstring)
+        loci = np.zeros((len(k), 2), dtype=complex)
+    else:
+        loop = ct.tf([z * ratio, z], [1.0, 0.0, 0.0])  # G C_M / k_p (both signs cancel)
+        data = ct.root_locus_map(loop, gains=k)
+        k, loci = np.asarray(data.gains), np.asarray(data.loci)
     design = sort_eigenvalues(np.roots([1.0, design_gain * ratio * z, design_gain * z]))
     return RootLocus(
         op,
         ratio,
-        np.asarray(data.gains),
-        np.asarray(data.loci),
+        k,
+        loci,
         design_gain,
         design,
         settling_boundary(),

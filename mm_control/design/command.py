@@ -13,7 +13,13 @@ root locus and the pole map, the three schemes with the gains of sections 3-3/3-
 3-3/3-4: poles, damping, step, margins, Nyquist count), and the feedback-linearization loop of
 each controller file (error dynamics; continuous, lockstep and real-time poles and margins; a
 payload mismatch). A point outside the ranges, or a nut position without an equilibrium at
-the angle, exits with code 2 and a message naming it.
+the angle, exits with code 2 and a message naming it. At the rest angles 0 and 180 deg (at
+a*) the nut has no lever on the link: chapter 3's macro loop is reported as not moving it.
+
+``--json OUT`` is strict JSON (non-finite numbers are null, listed under ``non_finite``:
+``summary.json_document``); with ``--json -`` stdout holds the JSON only (no table).
+``--figures report`` draws the report's figures at the report's own points, so it refuses
+the options of one operating point (``--mass``, ``--angle``, ...: use ``--plots DIR``).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from mm_control.design import chapter3
 from mm_control.design.feedback_linearization_loop import (
@@ -43,12 +49,24 @@ from mm_control.design.summary import (
     chapter3_section,
     equilibrium_section,
     fl_section,
-    json_value,
+    json_document,
     section_2_5,
 )
 from mm_msgs_py.validation import ParameterError
 
 SHIPPED_CONTROLLERS = ("controllers.yaml", "report_chapter5.yaml")
+# The options of one operating point, with their defaults (None in the parser, so that
+# ``--figures report`` can tell that one was given).
+POINT_DEFAULTS = {
+    "model": "full",
+    "electrical": "both",
+    "mass": 1.0,
+    "angle": 60.0,
+    "nut": "balance",
+    "controller": None,
+    "plots": None,
+    "json": None,
+}
 
 
 def config_dir() -> Path:
@@ -64,22 +82,18 @@ def parser() -> argparse.ArgumentParser:
         prog="mm_arm linear",
         description="Linear analysis of the joint: equilibria, chapter 3, the FL loop.",
     )
-    ap.add_argument(
-        "--model", choices=MODELS, default="full", help="model of the equilibrium (default full)"
-    )
+    ap.add_argument("--model", choices=MODELS, help="model of the equilibrium (default full)")
     ap.add_argument(
         "--electrical",
         choices=(*ELECTRICAL_MODELS, "both"),
-        default="both",
         help="electrical model(s) of the full model (default both)",
     )
-    ap.add_argument("--mass", type=float, default=1.0, metavar="KG", help="payload m (0.35..2 kg)")
+    ap.add_argument("--mass", type=float, metavar="KG", help="payload m (0.35..2 kg; default 1)")
     ap.add_argument(
-        "--angle", type=float, default=60.0, metavar="DEG", help="link angle (30..150 deg; 0, 180)"
+        "--angle", type=float, metavar="DEG", help="link angle (30..150 deg; 0, 180; default 60)"
     )
     ap.add_argument(
         "--nut",
-        default="balance",
         metavar="M|balance",
         help="nut position [m] (default: a* = m g l/(k r))",
     )
@@ -94,7 +108,9 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--json", metavar="OUT", help="write every number as JSON ('-': stdout)")
     ap.add_argument(
-        "--figures", choices=("report",), help="write the report's chapter-3 figures instead"
+        "--figures",
+        choices=("report",),
+        help="write the report's chapter-3 figures (at the report's own points) instead",
     )
     ap.add_argument(
         "-o", "--output", metavar="DIR", default="linear_figures", help="folder for --figures"
@@ -104,7 +120,21 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    given = [k for k in POINT_DEFAULTS if getattr(args, k) is not None]
+    for key, default in POINT_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, default)
     if args.figures:
+        if given:
+            options = ", ".join("--" + k for k in given)
+            verb = "does" if len(given) == 1 else "do"
+            print(
+                "mm_arm linear: --figures report draws the report's figures at the report's "
+                f"own operating points; {options} {verb} not apply to it (the figures of one "
+                "operating point: --plots DIR)",
+                file=sys.stderr,
+            )
+            return 2
         from mm_control.design.figures import write_report_figures
 
         paths = write_report_figures(args.output)
@@ -140,9 +170,14 @@ def _run(args: argparse.Namespace) -> int:
     for f in files:
         if not f.is_file():
             raise FileNotFoundError(f"controller file {str(f)!r} not found")
-    out: list[str] = [
-        f"mm_arm linear: {eq.op.describe()} ({args.model} model; {', '.join(electrical)})"
-    ]
+    if args.model == "simplified":
+        models_text = (
+            "simplified model, eq. 3-1, no electrics; section 2-5 and the FL loop on the full "
+            f"model: {', '.join(electrical)}"
+        )
+    else:
+        models_text = f"full model; {', '.join(electrical)}"
+    out: list[str] = [f"mm_arm linear: {eq.op.describe()} ({models_text})"]
     data: dict[str, Any] = {
         "operating_point": {
             "mass": eq.op.mass,
@@ -173,12 +208,14 @@ def _run(args: argparse.Namespace) -> int:
             f"point; at {eq.op.phi_deg:g} deg the macro actuator cannot move the link: "
             "not analysed)"
         )
-    print("\n\n".join(out))
+    json_only = args.json == "-"  # stdout is the JSON document alone
+    if not json_only:
+        print("\n\n".join(out))
     if args.plots:
-        _plots(Path(args.plots), eq, results, files, electrical)
+        _plots(Path(args.plots), eq, results, files, electrical, sys.stderr if json_only else None)
     if args.json:
-        text = json.dumps(json_value(data), indent=1)
-        if args.json == "-":
+        text = json.dumps(json_document(data), indent=1, allow_nan=False)
+        if json_only:
             print(text)
         else:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -188,7 +225,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _plots(
-    out: Path, eq: Equilibrium, results, files: Sequence[Path], electrical: Sequence[str]
+    out: Path,
+    eq: Equilibrium,
+    results,
+    files: Sequence[Path],
+    electrical: Sequence[str],
+    stream: TextIO | None = None,
 ) -> None:
     from mm_control.design import figures
 
@@ -204,4 +246,4 @@ def _plots(
             paths.append(
                 figures.save(figures.fl_loop_figure(an, mm), out / f"fl_loop_{f.stem}.png")
             )
-    print(f"\n{len(paths)} figures written to {out}")
+    print(f"\n{len(paths)} figures written to {out}", file=stream or sys.stdout)

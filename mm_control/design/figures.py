@@ -72,7 +72,10 @@ def figure_3_2(op: OperatingPoint | None = None) -> Figure:
     ax.set_ylabel("Im(s) [1/s]")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"Figure 3-2: root locus of G(s) C_M(s), C_M = -k_p (0.3 s + 1), {_where(rl.op)}")
+    title = f"Figure 3-2: root locus of G(s) C_M(s), C_M = -k_p (0.3 s + 1), {_where(rl.op)}"
+    if chapter3.nut_has_no_lever(rl.op):
+        title += "\nno lever of the nut at this angle: G(s) = 0, both poles at s = 0 for every k_p"
+    ax.set_title(title)
     return fig
 
 

@@ -77,7 +77,8 @@ def margins_of(loop: ct.LTI, omega: np.ndarray | None = None) -> Margins:
     dt = loop.dt if ct.isdtime(loop, strict=True) else None
     w = frequency_grid(dt) if omega is None else omega
     L = loop_response(loop, w)
-    lw, lmag, ph = np.log(w), np.log(np.abs(L)), np.unwrap(np.angle(L))
+    with np.errstate(divide="ignore"):  # L = 0 (no lever, 0 or 180 deg): log 0 = -inf, no crossing
+        lw, lmag, ph = np.log(w), np.log(np.abs(L)), np.unwrap(np.angle(L))
 
     def crossings(f: np.ndarray) -> list[tuple[int, float]]:
         idx = np.nonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)[0]

@@ -231,6 +231,13 @@ def simplified_derivatives(
     return np.array([x[1], (u[0] - (k * a * r - m * g * ell) * math.sin(phi)) / (m * ell * ell)])
 
 
+def exact_sin(phi: float) -> float:
+    """sin(phi), exactly 0 at the rest angles 0 and pi (math.sin(pi) leaves 1.2e-16, which
+    would couple the nut to the link where it has no lever)."""
+    s = math.sin(phi)
+    return 0.0 if abs(s) < 1e-12 else s
+
+
 def linearize_simplified(
     op: OperatingPoint, nut: str = "free", sp: SimplifiedParams | None = None
 ) -> LinearModel:
@@ -239,7 +246,7 @@ def linearize_simplified(
     sp = sp or SimplifiedParams()
     k, r, g, ell = sp.spring_stiffness, sp.spring_radius, sp.gravity, sp.link_length
     m, phi, a = op.mass, op.phi, op.a
-    s, c = math.sin(phi), math.cos(phi)
+    s, c = exact_sin(phi), math.cos(phi)
     J = m * ell * ell
     U = k * a * r - m * g * ell
     kg, kG, n = sp.micro_gear_ratio, sp.macro_gear_ratio, sp.screw_lead

@@ -7,7 +7,8 @@
     fl_section            one controller file's feedback-linearization loop
 
 Numbers are printed with 3-4 significant digits; poles slowest first, a conjugate pair once
-as a+-bj. ``json_value`` turns complex numbers into [re, im] and non-finite floats into text.
+as a+-bj. ``json_document`` turns complex numbers into [re, im] and non-finite floats into
+null, listing each one's place and value under ``non_finite`` (strict JSON).
 """
 
 from __future__ import annotations
@@ -81,22 +82,67 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join([line(headers), "-+-".join("-" * w for w in widths), *map(line, rows)])
 
 
-def json_value(x: Any) -> Any:
+def json_value(x: Any, path: str = "", non_finite: dict[str, str] | None = None) -> Any:
+    """``x`` as strict JSON values: complex numbers as [re, im], arrays as lists, and a
+    non-finite float as null, its JSON Pointer (RFC 6901) and its value ("inf", "-inf",
+    "nan") recorded in ``non_finite`` when given."""
     if isinstance(x, complex | np.complexfloating):
-        return [float(x.real), float(x.imag)]
+        return [
+            json_value(float(x.real), f"{path}/0", non_finite),
+            json_value(float(x.imag), f"{path}/1", non_finite),
+        ]
     if isinstance(x, np.ndarray):
-        return [json_value(v) for v in x.tolist()]
+        x = x.tolist()
     if isinstance(x, list | tuple):
-        return [json_value(v) for v in x]
+        return [json_value(v, f"{path}/{i}", non_finite) for i, v in enumerate(x)]
     if isinstance(x, dict):
-        return {k: json_value(v) for k, v in x.items()}
+        return {
+            k: json_value(v, f"{path}/{_pointer_token(str(k))}", non_finite) for k, v in x.items()
+        }
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
     if isinstance(x, float | np.floating):
-        return float(x) if math.isfinite(x) else str(x)
+        if math.isfinite(x):
+            return float(x)
+        if non_finite is not None:
+            non_finite[path] = "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+        return None
     return x
+
+
+def _pointer_token(key: str) -> str:
+    return key.replace("~", "~0").replace("/", "~1")
+
+
+NON_FINITE_NOTE = (
+    "JSON has no inf or NaN: such numbers are null here, and non_finite maps each one's JSON "
+    "Pointer (RFC 6901) to its value: 'inf' (e.g. a gain margin without limit, a response "
+    "that never settles), '-inf' (no lower gain margin) or 'nan' (undefined)"
+)
+
+
+def json_document(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` as a strict JSON document (``json.dumps(..., allow_nan=False)`` accepts it):
+    ``json_value`` of it plus ``non_finite`` (pointer -> "inf" | "-inf" | "nan") and a note."""
+    non_finite: dict[str, str] = {}
+    doc = json_value(data, "", non_finite)
+    doc["non_finite"] = non_finite
+    doc["non_finite_note"] = NON_FINITE_NOTE
+    return doc
 
 
 def _margins_json(m: Margins) -> dict[str, float]:
     return {k: getattr(m, k) for k in m.__dataclass_fields__}
+
+
+STEP_WORDS = {  # what a step response that has no settling figures does (StepMetrics.response)
+    "unstable": "unstable: diverges",
+    "undamped": "undamped: never settles",
+    "no response": "no response: phi does not move",
+    "too slow": "too slow: not at 90 % in the window",
+}
 
 
 # --- the sections --------------------------------------------------------------------------
@@ -201,6 +247,7 @@ def chapter3_section(mass: float, phi: float):
             "settling_time": m.settling_time,
             "settling_estimate": loop.settling_estimate,
             "overshoot": m.overshoot,
+            "response": m.response,
             "meets_claim": loop.meets_claim,
         }
     lines.append(
@@ -224,13 +271,26 @@ def chapter3_section(mass: float, phi: float):
     rl, pm = chapter3.root_locus(op), chapter3.pole_map()
     lo, hi = rl.gains_meeting_boundary
     best, worst = pm.settling_range
+    if chapter3.nut_has_no_lever(op):
+        lines.append(
+            f"at {phi / DEG:g} deg the nut has no lever on the link (d tau/d a = -k r sin phi "
+            "= 0) and at a* no gravity or spring term is left: eq. 3-1 is m l^2 phi'' = tau, "
+            "G(s) = phi/a = 0. The PD on the nut cannot move the link: both poles stay at s = 0 "
+            "for every k_p (the root locus is one point), the step response is flat."
+        )
+        locus = "root locus (figure 3-2): both poles at s = 0 for every k_p, no k_p reaches"
+    else:
+        locus = f"root locus (figure 3-2): k_p in {fmt(lo)}..{fmt(hi)} keeps both poles left of"
     lines.append(
-        f"root locus (figure 3-2): k_p in {fmt(lo)}..{fmt(hi)} keeps both poles left of "
-        f"Re(s) = {rl.boundary:.3g}; pole map (figure 3-3) 30..150 deg x 0.35..2 kg: all "
-        f"stable {pm.all_stable}, 4/sigma {best:.2f}..{worst:.2f} s, "
+        f"{locus} Re(s) = {rl.boundary:.3g}; pole map (figure 3-3) 30..150 deg x 0.35..2 kg: "
+        f"all stable {pm.all_stable}, 4/sigma {best:.2f}..{worst:.2f} s, "
         f"slowest pole {fmt_poles([pm.slowest], 1)}"
     )
-    data["root_locus"] = {"gains_meeting_boundary": [lo, hi], "boundary": rl.boundary}
+    data["root_locus"] = {
+        "gains_meeting_boundary": [lo, hi],
+        "boundary": rl.boundary,
+        "nut_has_lever": not chapter3.nut_has_no_lever(op),
+    }
     data["pole_map"] = {
         "all_stable": pm.all_stable,
         "settling_range": [best, worst],
@@ -248,7 +308,7 @@ def chapter3_section(mass: float, phi: float):
                 loop.describe(),
                 fmt_poles(loop.poles[::-1], 3),
                 fmt(float(np.nanmin(chapter3.damping_of(loop.poles))), 2),
-                f"{fmt(loop.step.settling_time)} s / {fmt(loop.step.overshoot, 2)} %",
+                _step_cell(loop.step),
                 f"P={ny.open_loop_rhp_poles} N={ny.clockwise_encirclements} "
                 f"Z={ny.predicted_rhp_poles}{'' if ny.consistent else ' (!)'}",
                 margins,
@@ -263,6 +323,7 @@ def chapter3_section(mass: float, phi: float):
                 "stable": loop.stable,
                 "settling_time": loop.step.settling_time,
                 "overshoot": loop.step.overshoot,
+                "step_response": loop.step.response,
                 "nyquist": {
                     "P": ny.open_loop_rhp_poles,
                     "N": ny.clockwise_encirclements,
@@ -294,7 +355,15 @@ def chapter3_section(mass: float, phi: float):
     return "\n".join(lines), data
 
 
+def _step_cell(m: chapter3.StepMetrics) -> str:
+    if m.response != "settles":
+        return STEP_WORDS[m.response]
+    return f"{fmt(m.settling_time)} s / {fmt(m.overshoot, 2)} %"
+
+
 def _miss(m: chapter3.StepMetrics) -> str:
+    if m.response != "settles":
+        return STEP_WORDS[m.response]
     if m.overshoot >= chapter3.OVERSHOOT_SPEC:
         return f"overshoot {m.overshoot:.1f} % > {chapter3.OVERSHOOT_SPEC:g} %"
     return f"settling {m.settling_time:.2f} s > {chapter3.SETTLING_SPEC:g} s"
