@@ -31,6 +31,15 @@ from pathlib import Path
 from mm_control.runs.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
 
 DEFAULT_SCENARIO = "scenarios/pick_and_place.yaml"
+# One line per verb for ``mm_arm --help`` (each verb's own --help gives its options).
+VERB_HELP = {
+    "analyze": "analyse a recorded bag: summary table, JSON, plots",
+    "compare": "two recorded runs side by side (table, plots)",
+    "repair": "rebuild a bag whose writer died (kill -9, power loss)",
+    "up": "the graph as separate processes until Ctrl-C",
+    "linear": "linear analysis: equilibria, chapter 3, the FL loop",
+    "sweep": "many cases of a scenario (grid, Monte Carlo, Ray)",
+}
 
 
 def _progress(spec: ScenarioSpec, t: float, wall: float, done: bool = False) -> None:
@@ -265,7 +274,11 @@ def main(argv: list[str] | None = None) -> int:
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
         )
-    ap = argparse.ArgumentParser(prog="mm_arm", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="mm_arm",
+        description="The emulated macro-micro joint: run, record, analyse, design.",
+        epilog="'mm_arm VERB --help' gives the options of each verb.",
+    )
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario (lockstep, recorded, analysed)")
     run.add_argument("scenario", nargs="?", help=f"scenario YAML (default {DEFAULT_SCENARIO})")
@@ -274,8 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
-    for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
-        sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
+    for name, text in VERB_HELP.items():
+        sub.add_parser(name, help=text)
     args = ap.parse_args(argv)
     return cmd_run(args)
 

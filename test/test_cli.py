@@ -83,3 +83,24 @@ def test_a_bad_scenario_is_refused_before_anything_starts(tmp_path):
     res = mm_arm("run", str(bad), "-o", str(tmp_path / "out"), timeout=60)
     assert res.returncode == 2 and "outside the link range" in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_help_gives_every_verb_a_one_line_description():
+    result = subprocess.run(
+        [sys.executable, "-m", "mm_control.cli", "--help"],
+        env={**os.environ, "COLUMNS": "80"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 0, result.stderr
+    from mm_control.cli import VERB_HELP
+
+    lines = result.stdout.splitlines()
+    for verb in ("run", *VERB_HELP):
+        (i,) = [i for i, ln in enumerate(lines) if ln.split()[:1] == [verb]]
+        description = lines[i].split(None, 1)[1]
+        assert len(description) > 20 and "--help" not in description, lines[i]
+        assert not lines[i + 1].startswith(" " * 10), f"{verb}'s line wraps: {lines[i + 1]}"
+    assert "see 'mm_arm" not in result.stdout
+    assert "'mm_arm VERB --help' gives the options of each verb." in result.stdout
