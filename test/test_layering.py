@@ -148,3 +148,84 @@ def test_the_checker_sees_an_upward_import_and_a_lazy_ros_import(tmp_path: Path)
     found = imports_of("mm_control.laws.bad_law", source)
     assert (2, "mm_control.nodes.tracking_node") in found and (3, "rclpy.node") in found
     assert ROOMS[room_of("mm_control.nodes.tracking_node")] > ROOMS["mm_control.laws"]
+
+
+def project_module(name: str) -> str | None:
+    """The project module an imported name lands in: its longest prefix that is a module
+    ("from pkg.mod import func" imports pkg.mod)."""
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        if ".".join(parts[:k]) in ALL:
+            return ".".join(parts[:k])
+    return None
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative): each
+    is a set of modules that import one another, directly or around a loop."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph.get(child, ())))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    cycles.append(sorted(component))
+    return cycles
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the project modules it imports (every import statement, lazy ones too)."""
+    graph = {}
+    for module, path in ALL.items():
+        targets = {project_module(name) for _, name in imports_of(module, path)}
+        graph[module] = {t for t in targets if t is not None and t != module}
+    return graph
+
+
+def test_no_module_imports_itself_around_a_loop():
+    # a lazy import inside a function is still a cycle: the modules cannot be understood
+    # (or moved) one without the other
+    assert import_cycles(import_graph()) == []
+
+
+def test_the_cycle_finder_sees_a_loop_of_three_and_a_pair():
+    graph = {
+        "a": {"b"},
+        "b": {"c"},
+        "c": {"a", "d"},
+        "d": set(),
+        "e": {"f"},
+        "f": {"e", "d"},
+    }
+    assert sorted(import_cycles(graph)) == [["a", "b", "c"], ["e", "f"]]
+    assert import_cycles({"a": {"b"}, "b": set()}) == []

@@ -15,15 +15,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
 
 from mm_control.laws.controller_config import default_config, nominal_model
 from mm_control.laws.planner import ViaPoint
-from mm_control.runs.scenario_file import MODEL_PREFIX, ScenarioError, ScenarioSpec, config_dir
+from mm_control.runs.scenario_file import MODEL_PREFIX, ScenarioError, ScenarioSpec
 from mm_control.runs.scenario_run import check_spec, controller_values
 from mm_control.sweeps.axes import AxisKind, SweepError, check_value
-from mm_control.sweeps.sweep_file import Axis, Case, SweepSpec, iter_cases
+from mm_control.sweeps.sweep_file import (
+    Case,
+    SweepSpec,
+    controller_file,
+    goal_events,
+    iter_cases,
+)
 from mm_msgs_py.dotted import flatten
 from mm_sim.model.params import PlantParams
 from mm_sim.model.plant_parameters import PARAMETERS, PHYSICS, physics_values
@@ -43,59 +48,6 @@ INITIAL_FIELDS = {"initial_link_angle": "link_angle", "initial_nut_position": "n
 class BuiltCase:
     spec: ScenarioSpec
     inputs: dict[str, Any]  # the row's input columns (relative axes: value and factor)
-
-
-def controller_file(name: str, sweep_source: Path) -> Path:
-    """A controller parameter file: next to the sweep file, else in config/ (config/scenarios
-    holds scenarios, never controller files)."""
-    scenarios = (config_dir() / "scenarios").resolve()
-    for candidate in (sweep_source.parent / name, config_dir() / name):
-        if candidate.is_file() and candidate.resolve().parent != scenarios:
-            return candidate.resolve()
-    raise SweepError(
-        f"controller_config {name!r} not found next to {sweep_source} or in {config_dir()}"
-    )
-
-
-def _goal_events(spec: ScenarioSpec) -> list[tuple[float, tuple[ViaPoint, ...]]]:
-    sc = spec.scenario
-    return ([(0.0, sc.start_goal)] if sc.start_goal else []) + list(sc.goals)
-
-
-def check_axes_fit_base(sweep: SweepSpec) -> None:
-    """What the axes need of the base scenario: goals for move_time, one single-point goal
-    for goal_deg (not with angle_deg: both set the target), controller files that exist,
-    moves that end before the run does."""
-    goals = _goal_events(sweep.base)
-    for axis in sweep.axes:
-        if axis.name in ("move_time", "goal_deg") and not goals:
-            raise SweepError(f"axis {axis.name}: the base scenario has no goal event")
-        if axis.name == "goal_deg" and (len(goals) != 1 or len(goals[0][1]) != 1):
-            raise SweepError(
-                f"axis goal_deg: the base scenario has {len(goals)} goal event(s); goal_deg "
-                "sets the target of a scenario with a single one-point goal"
-            )
-        if axis.name == "goal_deg" and any(a.name == "angle_deg" for a in sweep.axes):
-            raise SweepError("axes goal_deg and angle_deg both set the target: give one")
-        if axis.name == "controller_config":
-            for name in _possible_values(axis):
-                controller_file(name, sweep.source)
-        if axis.name == "move_time":
-            longest = max(_possible_values(axis))
-            for t, _ in goals:
-                end = t + longest
-                if end > sweep.base.scenario.duration + 1e-9:
-                    raise SweepError(
-                        f"axis move_time = {longest:g} s: the move from t = {t:g} s would end "
-                        f"at {end:g} s, after the run's end ({sweep.base.scenario.duration:g} "
-                        "s); set a longer duration"
-                    )
-
-
-def _possible_values(axis: Axis) -> tuple[Any, ...]:
-    if axis.distribution is None:
-        return axis.values
-    return axis.distribution.support()
 
 
 def _scaled(points: tuple[ViaPoint, ...], move_time: float) -> tuple[ViaPoint, ...]:
@@ -145,7 +97,7 @@ def build_case(sweep: SweepSpec, case: Case) -> BuiltCase:
     plant = dict(base.plant_overrides)
     controller = dict(base.controller_overrides)
     config_path, seed, initial = base.controller_config, base.seed, sc.initial
-    goals = _goal_events(base)
+    goals = goal_events(base)
     values = dict(case.values)
     if "controller_config" in values:  # first: relative controller values are the file's
         config_path = controller_file(values["controller_config"], sweep.source)
@@ -234,7 +186,6 @@ __all__ = [
     "BuiltCase",
     "build_case",
     "check_all",
-    "check_axes_fit_base",
     "controller_file",
     "true_physics",
 ]

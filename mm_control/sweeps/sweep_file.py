@@ -49,8 +49,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mm_control.laws.planner import ViaPoint
 from mm_control.runs.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
 from mm_control.sweeps.axes import AxisKind, SweepError, check_factor, check_value, resolve_axis
+from mm_control.sweeps.metric_names import METRIC_NAMES, is_metric
 
 TOP_KEYS = {"name", "scenario", "duration", "grid", "samples", "seed", "random", "spec", "plots"}
 SPEC_KEYS = {
@@ -273,8 +275,6 @@ def _passing(raw: Any) -> PassSpec:
         if key in raw:
             out[key] = _number(f"spec.{key}", raw[key], 0.0)
     if "error_metric" in raw:
-        from mm_control.sweeps.rows import METRIC_NAMES, is_metric
-
         metric = raw["error_metric"]
         if not isinstance(metric, str) or not is_metric(metric) or not metric.endswith("_deg"):
             degrees = sorted(m for m in METRIC_NAMES if m.endswith("_deg"))
@@ -288,8 +288,6 @@ def _passing(raw: Any) -> PassSpec:
 
 
 def _plots(raw: Any, axes: tuple[Axis, ...], sampled: bool) -> PlotSpec:
-    from mm_control.sweeps.rows import METRIC_NAMES, is_metric
-
     raw = _keys("plots", raw or {}, PLOT_KEYS)
     names = [a.name for a in axes]
     heatmaps = []
@@ -392,10 +390,62 @@ def load_sweep(path: str | Path) -> SweepSpec:
     )
     if spec.count > MAX_CASES:
         raise SweepError(f"{spec.count} cases: more than {MAX_CASES}; split the sweep")
-    from mm_control.sweeps.cases import check_axes_fit_base
-
     check_axes_fit_base(spec)
     return spec
+
+
+def controller_file(name: str, sweep_source: Path) -> Path:
+    """A controller parameter file: next to the sweep file, else in config/ (config/scenarios
+    holds scenarios, never controller files)."""
+    scenarios = (config_dir() / "scenarios").resolve()
+    for candidate in (sweep_source.parent / name, config_dir() / name):
+        if candidate.is_file() and candidate.resolve().parent != scenarios:
+            return candidate.resolve()
+    raise SweepError(
+        f"controller_config {name!r} not found next to {sweep_source} or in {config_dir()}"
+    )
+
+
+def goal_events(spec: ScenarioSpec) -> list[tuple[float, tuple[ViaPoint, ...]]]:
+    """The scenario's goals as (time, points), its start goal (at t = 0) first."""
+    sc = spec.scenario
+    return ([(0.0, sc.start_goal)] if sc.start_goal else []) + list(sc.goals)
+
+
+def check_axes_fit_base(sweep: SweepSpec) -> None:
+    """What the axes need of the base scenario: goals for move_time, one single-point goal
+    for goal_deg (not with angle_deg: both set the target), controller files that exist,
+    moves that end before the run does."""
+    goals = goal_events(sweep.base)
+    for axis in sweep.axes:
+        if axis.name in ("move_time", "goal_deg") and not goals:
+            raise SweepError(f"axis {axis.name}: the base scenario has no goal event")
+        if axis.name == "goal_deg" and (len(goals) != 1 or len(goals[0][1]) != 1):
+            raise SweepError(
+                f"axis goal_deg: the base scenario has {len(goals)} goal event(s); goal_deg "
+                "sets the target of a scenario with a single one-point goal"
+            )
+        if axis.name == "goal_deg" and any(a.name == "angle_deg" for a in sweep.axes):
+            raise SweepError("axes goal_deg and angle_deg both set the target: give one")
+        if axis.name == "controller_config":
+            for name in _possible_values(axis):
+                controller_file(name, sweep.source)
+        if axis.name == "move_time":
+            longest = max(_possible_values(axis))
+            for t, _ in goals:
+                end = t + longest
+                if end > sweep.base.scenario.duration + 1e-9:
+                    raise SweepError(
+                        f"axis move_time = {longest:g} s: the move from t = {t:g} s would end "
+                        f"at {end:g} s, after the run's end ({sweep.base.scenario.duration:g} "
+                        "s); set a longer duration"
+                    )
+
+
+def _possible_values(axis: Axis) -> tuple[Any, ...]:
+    if axis.distribution is None:
+        return axis.values
+    return axis.distribution.support()
 
 
 def case_id(sweep: SweepSpec, values: tuple[tuple[str, Any], ...], index: int) -> str:
@@ -438,7 +488,10 @@ __all__ = [
     "PlotSpec",
     "SweepSpec",
     "case_id",
+    "check_axes_fit_base",
+    "controller_file",
     "find_file",
+    "goal_events",
     "iter_cases",
     "load_sweep",
 ]
