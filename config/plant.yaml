@@ -25,5 +25,7 @@
     # Faults (README "Faults"): a YAML list of mappings, scheduled in plant time, e.g.
     #   "[{kind: encoder_glitch, t: 2.0, motor: micro, counts: 200}]"
     faults: ""
-    # At run time: ros2 param set /mm_plant inject_fault "{kind: feedback_loss, probability: 0.2}"
+    # At run time (a string parameter: the inner quotes keep ros2 param set from reading the
+    # mapping as YAML; docs/faults.md):
+    #   ros2 param set /mm_plant inject_fault "'{kind: feedback_loss, probability: 0.2}'"
     inject_fault: ""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -209,6 +210,42 @@ def test_inject_fault_by_parameter_validates_and_a_rejection_changes_nothing(tmp
     # queued when the plant ends), and the lost ones were stepped through, commands held
     assert graph.tracking.answered == plant.feedback_published
     assert [e for _, e, _ in listener.faults] == ["start", "end"]
+
+
+def documented_param_set_values() -> dict[str, str]:
+    """The value argument of each documented ``ros2 param set /mm_plant inject_fault`` command
+    (config/plant.yaml's comment, docs/faults.md), as the shell hands it over."""
+    out = {}
+    for name in ("config/plant.yaml", "docs/faults.md"):
+        for line in (ROOT / name).read_text().splitlines():
+            if "ros2 param set /mm_plant inject_fault" in line:
+                command = line[line.index("ros2 param set") :]
+                out[name] = shlex.split(command)[-1]
+    return out
+
+
+def test_the_documented_ros2_param_set_commands_inject_a_fault(tmp_path, namespace):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rclpy.parameter import get_parameter_value
+
+    values = documented_param_set_values()
+    assert set(values) == {"config/plant.yaml", "docs/faults.md"}
+    # without the inner quotes ros2 param set reads a YAML mapping: no parameter type
+    assert not isinstance(
+        get_parameter_value(string_value="{kind: feedback_loss}").string_value, str
+    )
+    graph, _ = graph_for(tmp_path, namespace, "[]\n", duration=0.3)
+    try:
+        plant = graph.plant
+        for name, text in values.items():
+            value = get_parameter_value(string_value=text)  # what ros2 param set sends
+            assert isinstance(value.string_value, str), name
+            msg = ParameterMsg(name="inject_fault", value=value)
+            result = plant.set_parameters([Parameter.from_parameter_msg(msg)])[0]
+            assert result.successful, (name, result.reason)
+        assert [f.kind for f in plant.faults.faults] == ["feedback_loss", "feedback_loss"]
+    finally:
+        graph.shutdown()
 
 
 def test_feedback_latency_in_lockstep_delays_the_answers_and_the_run_goes_on(tmp_path, namespace):
