@@ -52,6 +52,7 @@ from mm_control.design.summary import (
     json_document,
     section_2_5,
 )
+from mm_control.runs.scenario_file import config_dir  # source tree, pip prefix or ament index
 from mm_msgs_py.validation import ParameterError
 
 SHIPPED_CONTROLLERS = ("controllers.yaml", "report_chapter5.yaml")
@@ -67,13 +68,6 @@ POINT_DEFAULTS = {
     "plots": None,
     "json": None,
 }
-
-
-def config_dir() -> Path:
-    """The package's config/ folder: the source tree's, else the installed share/mm_arm."""
-    source = Path(__file__).resolve().parents[2] / "config"
-    installed = Path(sys.prefix) / "share" / "mm_arm" / "config"
-    return source if source.is_dir() or not installed.is_dir() else installed
 
 
 # --- main ----------------------------------------------------------------------------------
