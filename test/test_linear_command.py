@@ -114,8 +114,8 @@ def _pointer(doc, pointer: str):
     return doc
 
 
-@pytest.mark.parametrize(("angle", "words"), [("0", "upright"), ("180", "hanging")])
-def test_the_rest_angles_at_the_balance_point_report_a_nut_without_lever(capsys, angle, words):
+@pytest.mark.parametrize("angle", ["0", "180"], ids=["upright", "hanging"])
+def test_the_rest_angles_at_the_balance_point_report_a_nut_without_lever(capsys, angle):
     code, out, err = run(
         capsys,
         "--angle",
@@ -126,7 +126,7 @@ def test_the_rest_angles_at_the_balance_point_report_a_nut_without_lever(capsys,
         "config/controllers.yaml",
     )
     assert code == 0, err
-    assert f"phi = {angle} deg, a = 0.0920 m (balance" in out, words
+    assert f"phi = {angle} deg, a = 0.0920 m (balance" in out
     assert f"at {angle} deg the nut has no lever on the link" in out
     assert "root locus (figure 3-2): both poles at s = 0 for every k_p" in out
     pd_rows = [line for line in out.splitlines() if line.startswith("derivative on")]
