@@ -136,6 +136,11 @@ def test_the_rest_angles_at_the_balance_point_report_a_nut_without_lever(capsys,
         assert cells[1] == "0, 0" and cells[3] == "inf"
         assert cells[-1] == "NOT met (no response: phi does not move)"
     assert "phi/tau  = 1 / (0.16 s^2)" in out  # m l^2 phi'' = tau: no gravity term
+    # the FL loop of the report's model (no hard stop in it): the micro pair is the
+    # error dynamics' -50, -50, as at any angle
+    assert "beyond the emulator's hard stops at 10/170 deg" in out
+    (continuous,) = [ln for ln in out.splitlines() if ln.startswith("quasi_static | continuous")]
+    assert continuous.split("|")[2].strip() == "-20, -20, -50, -50"
 
 
 def test_json_to_stdout_is_strict_json_alone(capsys):

@@ -153,9 +153,12 @@ def fl_loop(
     params: PlantParams | None = None,
 ) -> VoltageLoop:
     """Plant (payload op.mass) + law (payload m_hat, default the true one) at ``op``:
-    continuous (``period`` None) or sampled, lockstep (0) or one period late (1)."""
+    continuous (``period`` None) or sampled, lockstep (0) or one period late (1). The plant
+    is linearized without the emulator's hard stops (the report's model, as the rest points
+    of ``mismatch_equilibrium``): inside the link range they exert nothing, and at 0 or
+    180 deg, beyond them, their contact would otherwise stand in for the link's dynamics."""
     p = plant_params(electrical, params)
-    lin = linearize_full(op, electrical, "voltage", "free", p)
+    lin = linearize_full(op, electrical, "voltage", "free", p, stops=False)
     m_hat = op.mass if m_hat is None else m_hat
     law = fl_law(config, p, op.phi if phi_d is None else phi_d, op.a, m_hat)
     _, K = law_jacobian(law, np.array([lin.x0[0], lin.x0[2], 0.0, 0.0]))

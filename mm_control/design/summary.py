@@ -28,6 +28,7 @@ from mm_control.design.feedback_linearization_loop import (
 )
 from mm_control.design.frequency import Margins
 from mm_control.design.linearization import DEG, Equilibrium, linearize
+from mm_sim.model.params import PlantParams
 
 
 # --- formatting ----------------------------------------------------------------------------
@@ -406,6 +407,13 @@ def fl_section(path: Path, mass: float, phi: float, electrical: Sequence[str]):
         f"== Feedback linearization (chapter 4/5), {path.name}, T = {period * 1e3:g} ms, "
         f"{phi / DEG:g} deg, {mass:g} kg"
     ]
+    stops = PlantParams().stops
+    if not stops.link_min <= phi <= stops.link_max:
+        lines.append(
+            f"(at {phi / DEG:g} deg, beyond the emulator's hard stops at "
+            f"{stops.link_min / DEG:g}/{stops.link_max / DEG:g} deg, these loops are of the "
+            "report's model, the link free: the emulator's link would rest on its stop)"
+        )
     ms = config.measurement
     if ms.velocity_source != "back_emf" or ms.back_emf_filter_time_constant > 0:
         lines.append(
