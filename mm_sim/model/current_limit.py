@@ -6,7 +6,9 @@ force I_lim; from then on it holds the current there, the voltage following the 
     V(t) = R s I_lim + k_b w(t),   s = sign(I)      (so L I' = 0 in the inductive model),
 
 and gives the command back as soon as it would lower |I|, s (V_c - R s I_lim - k_b w) < 0.
-A period whose start or end comes near a limit (``NEAR_LIMIT``) is integrated in 2^4
+A period whose start or end comes near a limit (``NEAR_LIMIT``: a current, or the
+quasi-static current (V - k_b w) / R the inductive one tends to; ``JointPlant.step`` tells
+from its single step) is integrated in 2^4
 dyadic substeps, and a substep in which a motor meets or leaves the limit is halved (up to
 ``EVENT_DEPTH`` times more: T / 16384 = 61 ns at T = 1 ms) until the instant is found; the
 integrator then runs the held motor with its current fixed (``ExponentialIntegrator.held``).
@@ -104,22 +106,6 @@ class CurrentLimiter:
         self._kb = tuple(m.back_emf_constant for m in motors)
         self._R = tuple(m.resistance for m in motors)
         self._tau = tuple(m.electrical_time_constant for m in motors)
-
-    # --- the quick test ---------------------------------------------------------------
-    def is_near(self, x0: list[float], x1: list[float], volts: tuple[float, float], lim) -> bool:
-        """Whether a limit may bind in the period from x0 to x1 (one free step): a current
-        at either end, or the quasi-static current V - k_b w / R the inductive one tends to,
-        within ``NEAR_LIMIT`` of the limit."""
-        for motor in (0, 1):
-            _, rate, current = _ROWS[motor]
-            kb, R = self._kb[motor], self._R[motor]
-            near = NEAR_LIMIT * lim[motor]
-            v = volts[motor]
-            if abs(v - kb * x0[rate]) > near * R or abs(v - kb * x1[rate]) > near * R:
-                return True
-            if self._inductive and (abs(x0[current]) > near or abs(x1[current]) > near):
-                return True
-        return False
 
     # --- a resolved period --------------------------------------------------------------
     def resolved_period(

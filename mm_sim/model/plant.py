@@ -25,7 +25,12 @@ import numpy as np
 from mm_msgs_py.messages import GroundTruth, MotorFeedback
 from mm_msgs_py.validation import check_value, spec_of
 from mm_sim.model.amplifier import HBridge
-from mm_sim.model.current_limit import CurrentLimiter, MotorPeriod, time_share_above
+from mm_sim.model.current_limit import (
+    NEAR_LIMIT,
+    CurrentLimiter,
+    MotorPeriod,
+    time_share_above,
+)
 from mm_sim.model.dynamics import BETA, BETA_RATE, MACRO_CURRENT, MICRO_CURRENT, THETA, THETA_RATE
 from mm_sim.model.integrator import ExponentialIntegrator
 from mm_sim.model.params import InitialConditions, PlantParams
@@ -204,8 +209,39 @@ class JointPlant:
         x = None
         if not (self._any_locked or tripped):
             x = self._integrator.step(x0, v_m, v_M, h)
-            if not limiter.is_near(x0, x, (v_m, v_M), (lim_m, lim_M)):
-                self._free_period(x0, x, v_m, v_M)
+            # the currents at both ends (inductive) and the quasi-static ones, V - k_b w over
+            # R, the inductive current tends to: far from both limits, the step is the period
+            kb_m, R_m, kb_M, R_M = self._electrics
+            q0_m, q1_m = (v_m - kb_m * x0[BETA_RATE]) / R_m, (v_m - kb_m * x[BETA_RATE]) / R_m
+            q0_M, q1_M = (v_M - kb_M * x0[THETA_RATE]) / R_M, (v_M - kb_M * x[THETA_RATE]) / R_M
+            if self._inductive:
+                i0_m, i0_M, i_m, i_M = x0[MICRO_CURRENT], x0[MACRO_CURRENT], x[4], x[5]
+            else:
+                i0_m, i0_M, i_m, i_M = q0_m, q0_M, q1_m, q1_M
+            near_m, near_M = NEAR_LIMIT * lim_m, NEAR_LIMIT * lim_M
+            if (
+                abs(q0_m) < near_m
+                and abs(q1_m) < near_m
+                and abs(i0_m) < near_m
+                and abs(i_m) < near_m
+                and abs(q0_M) < near_M
+                and abs(q1_M) < near_M
+                and abs(i0_M) < near_M
+                and abs(i_M) < near_M
+            ):
+                # booked from the currents at its ends, linear in between
+                cont = self._continuous
+                peak_m, peak_M = max(abs(i0_m), abs(i_m)), max(abs(i0_M), abs(i_M))
+                above_m = h * time_share_above(i0_m, i_m, cont) if peak_m > cont else 0.0
+                above_M = h * time_share_above(i0_M, i_M, cont) if peak_M > cont else 0.0
+                micro_amp.end_period(
+                    peak_m, above_m, 0.5 * h * (i0_m * i0_m + i_m * i_m), False, abs(i_m) > cont
+                )
+                macro_amp.end_period(
+                    peak_M, above_M, 0.5 * h * (i0_M * i0_M + i_M * i_M), False, abs(i_M) > cont
+                )
+                self._period_books = (peak_m, peak_M, above_m, above_M)
+                self._end_currents = (i_m, i_M)
                 books = None
             else:
                 x, books = limiter.resolved_period(
@@ -238,27 +274,6 @@ class JointPlant:
         self.feedback = self._sensors.sample(
             self.step_index * self.period_ns, x[BETA], x[THETA], sense_m, sense_M, i_m, i_M
         )
-
-    def _free_period(self, x0: list[float], x: list[float], v_m: float, v_M: float) -> None:
-        """Book a period far from the limits: the currents at its ends, linear in between."""
-        h, cont = self.period, self._continuous
-        if self._inductive:
-            i0_m, i0_M, i_m, i_M = x0[MICRO_CURRENT], x0[MACRO_CURRENT], x[4], x[5]
-        else:  # the algebraic current jumps with V at the start: I = (V - k_b w) / R
-            kb_m, R_m, kb_M, R_M = self._electrics
-            i0_m, i_m = (v_m - kb_m * x0[BETA_RATE]) / R_m, (v_m - kb_m * x[BETA_RATE]) / R_m
-            i0_M, i_M = (v_M - kb_M * x0[THETA_RATE]) / R_M, (v_M - kb_M * x[THETA_RATE]) / R_M
-        peak_m, peak_M = max(abs(i0_m), abs(i_m)), max(abs(i0_M), abs(i_M))
-        above_m = h * time_share_above(i0_m, i_m, cont) if peak_m > cont else 0.0
-        above_M = h * time_share_above(i0_M, i_M, cont) if peak_M > cont else 0.0
-        self.micro_amplifier.end_period(
-            peak_m, above_m, 0.5 * h * (i0_m * i0_m + i_m * i_m), False, abs(i_m) > cont
-        )
-        self.macro_amplifier.end_period(
-            peak_M, above_M, 0.5 * h * (i0_M * i0_M + i_M * i_M), False, abs(i_M) > cont
-        )
-        self._period_books = (peak_m, peak_M, above_m, above_M)
-        self._end_currents = (i_m, i_M)
 
     def _book_period(self, micro: MotorPeriod, macro: MotorPeriod) -> None:
         """Book a period the limiter resolved."""
