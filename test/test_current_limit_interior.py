@@ -24,61 +24,19 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from current_reference import reference_period
 
-from mm_sim.model.dynamics import BETA_RATE, THETA_RATE, JointModel
+from mm_sim.model.dynamics import THETA_RATE
 from mm_sim.model.integrator import ExponentialIntegrator
 from mm_sim.model.params import AmplifierParams, InitialConditions, PlantParams, SensorParams
 from mm_sim.model.plant import JointPlant
 
 MODELS = ("inductive", "quasi_static")
-LOOP_TIME = 1e-6  # s: L / G of the reference's current loop
 PEAK_TOL = 2e-3  # A: the plant's peak |I| against the reference's
 END_CURRENT_TOL = 2e-3  # A
 END_RATE_TOL = 0.05  # rad/s at the motor (the macro runs at up to ~1000 rad/s)
 MEAN_VOLTAGE_TOL = 0.02  # V
 QUIET = SensorParams(back_emf_noise_std=0.0, current_noise_std=0.0)
-
-
-def reference_period(plant: JointPlant, x0, commands, limits, tripped):
-    """(t, x(t), I(t)) of one period under the analogue limit, densely."""
-    params = plant.params
-    model = JointModel.from_params(params, plant.payload_mass)
-    motors = (params.micro, params.macro)
-    v_max = params.amplifier.max_voltage
-
-    def volts(x) -> list[float]:
-        out = []
-        for j, m in enumerate(motors):
-            w = x[(BETA_RATE, THETA_RATE)[j]]
-            emf, lim = m.back_emf_constant * w, (0.0 if tripped[j] else limits[j])
-            v_c = 0.0 if tripped[j] else commands[j]
-            if params.inductive:
-                i, gain = x[4 + j], m.inductance / LOOP_TIME
-                hi = emf + m.resistance * i + gain * (lim - i)
-                lo = emf + m.resistance * i - gain * (lim + i)
-            else:
-                hi, lo = emf + m.resistance * lim, emf - m.resistance * lim
-            if not tripped[j]:
-                out.append(min(max(v_c, lo), hi))
-            elif params.inductive:  # the current to 0, or the diodes at the rails
-                out.append(min(max(hi, -v_max), v_max))
-            else:  # (the quasi-static model leaves out the diodes' regeneration)
-                out.append(emf)
-        return out
-
-    def f(t, x):
-        return model.derivatives(t, x, volts(x))
-
-    h = plant.period
-    sol = solve_ivp(
-        f, (0.0, h), list(x0), method="Radau", rtol=1e-10, atol=1e-10, dense_output=True
-    )
-    t = np.linspace(0.0, h, 4001)
-    xs = sol.sol(t)
-    vs = np.array([volts(xs[:, k]) for k in range(t.size)])
-    currents = np.array([model.currents(xs[:, k], vs[k]) for k in range(t.size)])
-    return t, xs, currents, vs
 
 
 def run_profile(model: str, profile: str):

@@ -26,7 +26,7 @@ from scipy.integrate import solve_ivp
 
 from mm_control.runs.scenario_file import ScenarioError, load_scenario
 from mm_msgs_py.validation import ParameterError
-from mm_sim.model.dynamics import BETA, BETA_RATE, MACRO_CURRENT, THETA, THETA_RATE, JointModel
+from mm_sim.model.dynamics import BETA, BETA_RATE, THETA, THETA_RATE, JointModel
 from mm_sim.model.integrator import SUBSTEPS, ExponentialIntegrator
 from mm_sim.model.params import MACRO_MOTOR, MICRO_MOTOR, InitialConditions, PlantParams
 from mm_sim.model.plant import JointPlant

@@ -1,8 +1,9 @@
 """What the plant reports on ``plant/diagnostics``, as plain data (ROS-free).
 
 ``plant_statuses(plant)`` gives one ``StatusReport`` per concern: each amplifier (trip, current
-limit in force, surge budget, limited periods, clamped and invalid commands, longest run above the
-continuous current), each motor's ratings (peak / RMS torque, time over the rated speed and
+limit in force, surge budget, limited periods, clamped and invalid commands, longest run and
+total time above the continuous current (from the current at every instant), the thermal RMS
+estimate and whether it holds the limit), each motor's ratings (peak / RMS torque, time over the rated speed and
 continuous torque) and the hard stops; ``timing_status`` and ``faults_status`` what the node
 adds. The node turns them into diagnostic_msgs; the synthetic bag writer uses the same reports.
 """
@@ -60,6 +61,9 @@ def plant_statuses(plant: JointPlant) -> list[StatusReport]:
                     "clamped_commands": s.clamped_commands,
                     "invalid_commands": s.invalid_commands,
                     "longest_run_above_continuous_s": s.longest_run_above_continuous,
+                    "time_above_continuous_s": s.total_time_above_continuous,
+                    "thermal_current_A": amp.thermal_current,
+                    "thermal_limited": s.thermal_limited,
                 },
             )
         )
