@@ -4,8 +4,9 @@
 
 For each profile and electrical model the plant runs with the sensor noise off; the periods
 where the limit does most (the largest gap between commanded and mean applied voltage, the
-largest currents and the largest changes of the motor's rate: impacts) are integrated again densely from the plant's state at their start
-(test/current_reference.py, Radau rtol 1e-10), and the script prints the largest |I| inside
+largest currents and the largest changes of the motor's rate: impacts) are integrated again
+densely from the plant's state at their start (test/current_reference.py, Radau rtol 1e-10),
+and the script prints the largest |I| inside
 them next to the largest |I| at the samples. On a plant whose ground truth has the per-period
 rows (``macro_current_peak``) the reference applies the analogue limit to the command (what
 the bridge does inside the period) and the reported peak is compared with it; on one without

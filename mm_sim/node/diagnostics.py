@@ -3,9 +3,10 @@
 ``plant_statuses(plant)`` gives one ``StatusReport`` per concern: each amplifier (trip, current
 limit in force, surge budget, limited periods, clamped and invalid commands, longest run and
 total time above the continuous current (from the current at every instant), the thermal RMS
-estimate and whether it holds the limit), each motor's ratings (peak / RMS torque, time over the rated speed and
-continuous torque) and the hard stops; ``timing_status`` and ``faults_status`` what the node
-adds. The node turns them into diagnostic_msgs; the synthetic bag writer uses the same reports.
+estimate and whether it holds the limit), each motor's ratings (peak / RMS torque, time over
+the rated speed and continuous torque) and the hard stops; ``timing_status`` and
+``faults_status`` what the node adds. The node turns them into diagnostic_msgs; the synthetic
+bag writer uses the same reports.
 """
 
 from __future__ import annotations
