@@ -46,7 +46,7 @@ ended 30 mm short of it (``config/scenarios/mismatch.yaml``, docs/controllers.md
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -64,12 +64,15 @@ from mm_control.laws.linear_schemes import (
 )
 from mm_control.laws.measurement import MeasurementConfig
 from mm_control.laws.model import VoltageModel
+from mm_control.laws.plugins import LawContext, PluginLaw, build_plugin, is_plugin_path, load_law
 from mm_control.laws.supervisor import SupervisorConfig
 from mm_control.laws.tracking import TrackingConfig, TrackingController
+from mm_msgs_py.dotted import config_from_values, flatten
 from mm_msgs_py.validation import ParameterError, Validated, quantity
 from mm_sim.model.params import PlantParams
 
-LAWS = ("feedback_linearization", "linear")
+LAWS = ("feedback_linearization", "linear")  # or a plug-in 'package.module:Class' (plugins)
+LAW_PARAMETERS = "law_parameters."  # the dotted prefix of a plug-in law's parameters
 # our estimator (see the module docstring): least squares, P(0) = P_max = 100, the effective
 # payload in 0.1..3 kg (``EstimatorConfig()`` itself keeps the report's 0.35..2 kg, P = 10)
 DEFAULT_ESTIMATOR = EstimatorConfig(
@@ -97,10 +100,28 @@ class ControllerConfig(Validated):
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     initial_mass_estimate: float = quantity(0.35, "kg", 0.0, 10.0, "m_hat before any estimate")
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    # a plug-in law's Parameters (``law: package.module:Class``; None: its defaults)
+    law_parameters: Any = None
 
     def check_consistency(self) -> None:
-        if self.law not in LAWS:
-            raise ParameterError(f"ControllerConfig.law = {self.law!r} is not one of {LAWS}")
+        if is_plugin_path(self.law):
+            cls = load_law(self.law)
+            if self.law_parameters is None:
+                object.__setattr__(self, "law_parameters", cls.Parameters())
+            elif not isinstance(self.law_parameters, cls.Parameters):
+                raise ParameterError(
+                    f"ControllerConfig.law_parameters is a {type(self.law_parameters).__name__}"
+                    f", not {self.law}'s {cls.Parameters.__name__}"
+                )
+        elif self.law not in LAWS:
+            raise ParameterError(
+                f"ControllerConfig.law = {self.law!r} is not one of {LAWS} nor a plug-in "
+                "'package.module:Class'"
+            )
+        elif self.law_parameters is not None:
+            raise ParameterError(
+                f"ControllerConfig.law_parameters are for a plug-in law, not {self.law!r}"
+            )
         if self.scheme not in SCHEMES:
             raise ParameterError(
                 f"ControllerConfig.scheme = {self.scheme!r} is not one of {SCHEMES}"
@@ -113,10 +134,10 @@ class ControllerConfig(Validated):
                 f"outside estimator.mass_min..mass_max = [{est.mass_min}, {est.mass_max}] kg "
                 "(widen the bounds for such a payload)"
             )
-        if self.law == "feedback_linearization" and self.scheme != "balancing_tracking":
+        if self.law != "linear" and self.scheme != "balancing_tracking":
             raise ParameterError(
-                "ControllerConfig: feedback linearization is built on the balancing_tracking "
-                f"scheme (report chapter 4), not {self.scheme!r}"
+                "ControllerConfig: feedback linearization (and a plug-in law beside it) is "
+                f"built on the balancing_tracking scheme (report chapter 4), not {self.scheme!r}"
             )
 
     @property
@@ -172,12 +193,38 @@ def linear_scheme_config(scheme: str, known_mass: float | None = None) -> Contro
     )
 
 
+def controller_config_from_values(
+    values: dict[str, Any], base: ControllerConfig | None = None
+) -> ControllerConfig:
+    """The ``ControllerConfig`` of dotted parameter values (a parameter file's, overrides) over
+    ``base`` (default: ``default_config()``), validated as the nodes read them; for a plug-in
+    ``law`` its ``law_parameters.*`` are the fields of the class's ``Parameters`` (a name that
+    is none of them is an error naming the law's fields)."""
+    base = base or default_config()
+    law = values.get("law", base.law)
+    if is_plugin_path(law):
+        if base.law != law or base.law_parameters is None:
+            base = replace(base, law=law, law_parameters=load_law(law).Parameters())
+    elif base.law_parameters is not None:
+        base = replace(base, law_parameters=None)
+    known = flatten(base)
+    extra = sorted(k for k in values if k.startswith(LAW_PARAMETERS) and k not in known)
+    if extra:
+        fields = sorted(k[len(LAW_PARAMETERS) :] for k in known if k.startswith(LAW_PARAMETERS))
+        whose = f"law {law!r}" if is_plugin_path(law) else f"the shipped law {law!r}"
+        raise ParameterError(
+            f"{', '.join(extra)}: no such parameter of {whose} (its law_parameters: "
+            f"{', '.join(fields) or 'none'})"
+        )
+    return config_from_values(base, values)
+
+
 @dataclass
 class ControllerPair:
     """The two laws of one configuration: ``micro`` (runs the estimator) and ``macro``."""
 
-    micro: TrackingController | LinearMicroController
-    macro: BalancingController | LinearMacroController
+    micro: TrackingController | LinearMicroController | PluginLaw
+    macro: BalancingController | LinearMacroController | PluginLaw
     config: ControllerConfig
     model: VoltageModel
 
@@ -215,6 +262,25 @@ def build_controllers(
     model = VoltageModel(model_params)
     m0 = config.initial_mass_estimate
     estimator = make_estimator(config.estimator, model, m0)
+    if is_plugin_path(config.law):
+        axes = load_law(config.law).axes
+        p = model_params or nominal_model()
+
+        def plugin(axis: str) -> PluginLaw:
+            context = LawContext(axis, model, m0, p.control_period)
+            return build_plugin(config.law, config.law_parameters, context)
+
+        micro_law: TrackingController | PluginLaw = (
+            plugin("tracking")
+            if "tracking" in axes
+            else TrackingController(config.tracking, model, estimator)
+        )
+        macro_law: BalancingController | PluginLaw = (
+            plugin("balancing")
+            if "balancing" in axes
+            else BalancingController(config.balancing, model, m0)
+        )
+        return ControllerPair(micro_law, macro_law, config, model)
     if config.law == "feedback_linearization":
         micro: TrackingController | LinearMicroController = TrackingController(
             config.tracking, model, estimator

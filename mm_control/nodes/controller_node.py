@@ -53,6 +53,7 @@ from mm_control.laws.measurement import (
     non_finite,
 )
 from mm_control.laws.planner import CubicPlan, PlanningError
+from mm_control.laws.plugins import PluginLaw
 from mm_control.laws.supervisor import OK, ZEROED, SafetySupervisor, Verdict
 from mm_control.nodes.controller_parameters import declare_and_read
 from mm_control.nodes.planner_node import knots_to_plan
@@ -203,8 +204,10 @@ class ControllerNode(Node):
 
     def _freeze_estimate(self, frozen: bool) -> None:
         """While the supervisor has stopped the arm the payload estimate stays where it was
-        (see ``PayloadEstimator``; the micro law runs the estimator)."""
-        self.pair.micro.estimator.frozen = frozen
+        (see ``PayloadEstimator``; the micro law runs the estimator; a plug-in has none)."""
+        estimator = self.pair.micro.estimator
+        if estimator is not None:
+            estimator.frozen = frozen
 
     @property
     def last_command(self) -> float:
@@ -224,6 +227,9 @@ class ControllerNode(Node):
         if was == OK:
             return "supervisor was not tripped"
         self._freeze_estimate(False)
+        for law in (self.pair.micro, self.pair.macro):
+            if isinstance(law, PluginLaw):  # a plug-in starts again from its reset state
+                law.reset()
         if math.isfinite(verdict.hold_angle):
             self._set_plan(CubicPlan.hold(self._last_t, verdict.hold_angle))
         self._publish_safety(verdict, round(self._last_t * 1e9), "reset")

@@ -3,9 +3,10 @@
 The whole ``ControllerConfig`` (dotted names; defaults = our best controller, as in
 ``config/controllers.yaml``), what the laws believe the arm is (``model.<dotted physics
 name>``: the nominal, the report's, model unless set; a plant with other physics is a model
-mismatch), and the sampling facts both nodes need. All are read-only at run time. The four
-sampling ones are typed by rclpy (1 is not a float there); their ranges are checked again
-here, as every value is.
+mismatch), and the sampling facts both nodes need. A plug-in ``law`` (``package.module:Class``)
+adds its ``Parameters`` as ``law_parameters.*`` (declared once ``law`` is read). All are
+read-only at run time. The four sampling ones are typed by rclpy (1 is not a float there);
+their ranges are checked again here, as every value is.
 """
 
 from __future__ import annotations
@@ -14,7 +15,14 @@ import dataclasses
 import numbers
 from typing import Any
 
-from mm_control.laws.controller_config import ControllerConfig, default_config, nominal_model
+from mm_control.laws.controller_config import (
+    LAW_PARAMETERS,
+    ControllerConfig,
+    controller_config_from_values,
+    default_config,
+    nominal_model,
+)
+from mm_control.laws.plugins import is_plugin_path
 from mm_msgs_py.parameters import declare, declare_config, finish_parameters, read_config
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
@@ -79,7 +87,12 @@ def declare_and_read(node: Any) -> ControllerSettings:
         high=10**6,
         dynamic_typing=False,
     )
-    config = read_config(node, default_config())
+    base = default_config()
+    law = node.get_parameter("law").value
+    if is_plugin_path(law):  # a plug-in law: its Parameters' fields, law_parameters.*
+        base = controller_config_from_values({"law": law})
+        declare_config(node, base.law_parameters, prefix=LAW_PARAMETERS)
+    config = read_config(node, base)
     unknown_physics(node._parameter_overrides, prefix="model.")
     model_params = read_config(node, nominal_model(), prefix="model.")
     period = node.get_parameter("control_period").value

@@ -1,7 +1,7 @@
 """``mm_arm up``: the whole graph as separate processes, running until Ctrl-C.
 
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
-              [--log-dir DIR] [--timeout S]
+              [--without NODE ...] [--log-dir DIR] [--timeout S]
 
 Starts ``mm_plant`` (config/plant.yaml), ``mm_planner``, ``mm_tracking_controller`` and
 ``mm_balancing_controller`` (config/controllers.yaml) and, with ``--record OUT``,
@@ -13,7 +13,9 @@ stops them in order; each gets SIGTERM should this process die). The shipped fil
 recorder: ``min_feedback_subscribers``) before sample 0, so none misses the start.
 ``--realtime`` gives the plant ``mode:=realtime`` and ``wait_for_peers:=true`` (sample 0
 waits for the controllers; without it a real-time plant publishes from the start) and the
-controllers ``max_feedback_age`` as ``mm_arm run --realtime`` does.
+controllers ``max_feedback_age`` as ``mm_arm run --realtime`` does. ``--without NODE``
+(planner or a controller) does not start that node: a process of the user's stands in on its
+topics (any node name), and start-up waits for it as for the shipped one.
 
 It waits until the graph is connected, as a small node of this process sees it: the plant's
 ``motors/feedback`` publisher and the planner's (or its first plan: a planner whose clock is
@@ -72,6 +74,9 @@ STOP_TIMEOUT = {RECORDER: 30.0}  # s after SIGINT before SIGKILL (the recorder c
 DEFAULT_STOP_TIMEOUT = 10.0
 STARTUP_TIMEOUT = 30.0  # s
 LOG_TAIL = 15  # lines of a failed node's log shown
+
+
+_STAND_INS: set[str] = set()  # nodes left out by --without: another process plays them
 
 
 class StartupError(RuntimeError):
@@ -262,7 +267,9 @@ def _missing(node: Any, need: Sequence[tuple[str, str, str]]) -> list[str]:
             if kind == "publisher"
             else node.get_subscriptions_info_by_topic(resolved)
         )
-        if not any(i.node_name == who and i.node_namespace == namespace for i in infos):
+        if not any(i.node_name == who and i.node_namespace == namespace for i in infos) and not (
+            who in _STAND_INS and infos  # a left-out node: any node of the namespace will do
+        ):
             out.append(f"{resolved}: no {kind} of {namespace.rstrip('/')}/{who}")
     return out
 
@@ -312,6 +319,15 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         help="another ROS parameter file for every node (repeatable; after the shipped ones)",
     )
+    ap.add_argument(
+        "--without",
+        metavar="NODE",
+        action="append",
+        default=[],
+        choices=(PLANNER, TRACKING, BALANCING),
+        help="leave a shipped node out: your own process takes its place on the same topics "
+        "(repeatable; docs/write_a_controller.md)",
+    )
     ap.add_argument("--log-dir", metavar="DIR", type=Path, help="node logs (default ~/.ros/log)")
     ap.add_argument("--timeout", type=float, default=STARTUP_TIMEOUT, help="start-up [s]")
     return ap
@@ -335,6 +351,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     names = [PLANT, PLANNER, TRACKING, BALANCING] + ([RECORDER] if args.record else [])
+    names = [n for n in names if n not in args.without]  # (the user's node stands in)
     log_dir = (args.log_dir or default_log_dir()).resolve()
     log_dir.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -348,6 +365,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     files = [p.resolve() for p in args.params_file]
+    _STAND_INS.clear()
+    _STAND_INS.update(args.without)
     record = args.record.resolve() if args.record else None
     procs = []
     for name in names:  # (before rclpy.init: see spawn)

@@ -330,7 +330,11 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
         "state_decimation",
         *(f"{MODEL_PREFIX}{name}" for name in PHYSICS),
     }
-    values = dict(_keys(where, raw or {}, known))
+    law_parameters = {k: v for k, v in (raw or {}).items() if str(k).startswith("law_parameters.")}
+    values = dict(
+        _keys(where, {k: v for k, v in (raw or {}).items() if k not in law_parameters}, known)
+    )
+    values.update(law_parameters)  # (a plug-in law's: checked with the law by _check_controller)
     for name, value in values.items():
         if not isinstance(value, (bool, int, float, str)):
             raise ScenarioError(f"{where}.{name} must be a scalar, got {value!r}")
@@ -340,8 +344,10 @@ def _controller_overrides(where: str, raw: Any) -> dict[str, Any]:
 def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) -> None:
     """Build the controller configuration the nodes will read (the file's parameters, then
     the overrides), so a bad value is an error now, not a node that fails to start."""
-    from mm_control.laws.controller_config import controller_file_values, default_config
-    from mm_msgs_py.dotted import config_from_values
+    from mm_control.laws.controller_config import (
+        controller_config_from_values,
+        controller_file_values,
+    )
     from mm_msgs_py.validation import ParameterError
 
     try:
@@ -351,7 +357,9 @@ def _check_controller(config_path: Path, overrides: dict[str, Any], where: str) 
     values.update(overrides)
     model = {k[len(MODEL_PREFIX) :]: v for k, v in values.items() if k.startswith(MODEL_PREFIX)}
     try:
-        config_from_values(default_config(), values)
+        controller_config_from_values(
+            {k: v for k, v in values.items() if not k.startswith(MODEL_PREFIX)}
+        )
     except (ParameterError, ValueError) as err:
         raise ScenarioError(f"{where} ({config_path.name} and overrides): {err}") from None
     _physics(f"{where} model", model, PlantParams())

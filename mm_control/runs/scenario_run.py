@@ -32,8 +32,8 @@ from mm_control.laws.controller_config import (
     ControllerConfig,
     ControllerPair,
     build_controllers,
+    controller_config_from_values,
     controller_file_values,
-    default_config,
     nominal_model,
 )
 from mm_control.laws.planner import CubicPlan, PlannerLimits, PlanningError, ViaPoint, replan
@@ -116,7 +116,7 @@ def controller_setup(values: dict[str, Any]) -> ControllerSetup:
     config_values = {
         k: v for k, v in values.items() if not k.startswith(MODEL_PREFIX) and k not in NODE_ONLY
     }
-    config = config_from_values(default_config(), config_values)
+    config = controller_config_from_values(config_values)
     model = config_from_values(nominal_model(), model_values, prefix=MODEL_PREFIX)
     transmission = Transmission(counts_per_turn=values.get("counts_per_turn", 512))
     return ControllerSetup(config, model, transmission)
