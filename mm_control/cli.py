@@ -7,6 +7,7 @@
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
     mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
+    mm_arm score CONTROLLER_CONFIG [...] [--suite standard|quick|FILE.yaml] [-o DIR] [--json OUT]
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -253,8 +254,16 @@ def cmd_sweep(argv: list[str]) -> int:
     return sweep_main(argv)
 
 
+def cmd_score(argv: list[str]) -> int:
+    from mm_control.score.command import main as score_main
+
+    return score_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "score":
+        return cmd_score(argv[1:])
     if argv and argv[0] == "up":
         return cmd_up(argv[1:])
     if argv and argv[0] == "linear":
@@ -274,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
-    for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
+    for name in ("analyze", "compare", "repair", "up", "linear", "sweep", "score"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)
     return cmd_run(args)

@@ -1,5 +1,5 @@
 """The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- design <-
-bags <- analysis <- sweeps <- cli, and the ROS-free rooms never import ROS.
+bags <- analysis <- sweeps <- score <- cli, and the ROS-free rooms never import ROS.
 
 Every import statement of every module counts, also those inside functions (a lazy import is
 still a dependency). A second check imports each ROS-free module in a fresh interpreter and
@@ -31,7 +31,8 @@ ROOMS: dict[str, int] = {
     "mm_control.bags": 6,  # bags
     "mm_control.analysis": 7,  # analysis
     "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
-    "mm_control.cli": 9,  # cli
+    "mm_control.score": 9,  # score (controllers ranked on a suite; its fault cases in the graph)
+    "mm_control.cli": 10,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,
     "mm_control": -1,
