@@ -267,7 +267,7 @@ def build_controllers(
         p = model_params or nominal_model()
 
         def plugin(axis: str) -> PluginLaw:
-            context = LawContext(axis, model, m0, p.control_period)
+            context = LawContext(axis, model, m0, p.control_period, config)
             return build_plugin(config.law, config.law_parameters, context)
 
         micro_law: TrackingController | PluginLaw = (

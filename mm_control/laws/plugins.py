@@ -116,6 +116,10 @@ class LawContext:
     model: VoltageModel  # the nominal model the controllers believe (``VoltageModel``)
     initial_mass_estimate: float  # kg, the config's m_hat before any estimate
     control_period: float = 0.001  # s, the nominal sample period (dt is given each update)
+    # the whole ControllerConfig the law is part of (its tracking, balancing, estimator and
+    # measurement sections: a plug-in may build the shipped laws of them, e.g. behind an
+    # observer)
+    config: Any = None
 
 
 _STATE_TYPES: dict[tuple[str, type | None], type] = {}
