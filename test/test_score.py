@@ -100,3 +100,23 @@ def test_a_graph_case_counts_the_supervisors_trip(tmp_path):
     assert row["status"] == "ok", row
     assert row["supervisor_trips"] >= 1 and done["scores"][0].metrics["supervisor_trips"] >= 1
     assert not row["passed"]
+
+
+def test_a_suites_plant_parameters_reach_every_case():
+    from mm_control.score.suite import for_controller
+    from mm_control.sweeps.cases import build_case
+    from mm_control.sweeps.sweep_file import iter_cases
+
+    suite = load_suite(ROOT / "config" / "score" / "standard_no_back_emf_noise.yaml")
+    assert suite.plant == {"back_emf_noise_std": 0.0}
+    for part in suite.sweeps:
+        mine = for_controller(part, Path(DEFAULT), suite.plant)
+        case = next(iter(iter_cases(mine)))
+        spec = build_case(mine, case).spec
+        assert spec.plant_overrides["back_emf_noise_std"] == 0.0
+        assert spec.controller_config == Path(DEFAULT)
+    (graph,) = suite.graph
+    assert (
+        for_controller(graph, Path(DEFAULT), suite.plant).plant_overrides["back_emf_noise_std"]
+        == 0.0
+    )

@@ -1,6 +1,7 @@
 """laws: the ROS-free control laws -- measurement, feedback linearization, tracking and
-balancing, linear schemes, estimators, supervisor, the cubic planner, and the controller
-configuration that assembles them.
+balancing, linear schemes, estimators, supervisor, the cubic planner, the controller
+configuration that assembles them, plug-in laws named by import path (``plugins``) and the
+shipped plug-ins: passivity-based adaptive tracking and observer-based control.
 
 May import: ``mm_msgs_py`` (units, validation, typed message views), ``mm_sim.model``
 (the nominal parameters), numpy, scipy.

@@ -51,8 +51,8 @@ def run_task(task: ScoreTask | GraphTask) -> dict[str, Any]:
 
     from mm_control.score.case_scores import score_graph_case
 
-    if not rclpy.ok():
-        rclpy.init()
+    if not rclpy.ok():  # (the nodes' warnings about the fault would flood the progress line)
+        rclpy.init(args=["--ros-args", "--log-level", "error"])
     return score_graph_case(task.controller, task.spec)
 
 
@@ -76,7 +76,7 @@ def plan(suite: Any, controllers: Sequence[tuple[str, Path]]) -> list[ScoreTask 
     for name, path in controllers:
         check_controller(path)
         for spec in suite.graph:
-            mine = for_controller(spec, path)
+            mine = for_controller(spec, path, suite.plant)
             try:
                 check_spec_physics(mine, check_spec)
             except ScenarioError as err:
@@ -84,7 +84,7 @@ def plan(suite: Any, controllers: Sequence[tuple[str, Path]]) -> list[ScoreTask 
             tasks.append(GraphTask(name, mine))
     for name, path in controllers:
         for sweep in suite.sweeps:
-            mine = for_controller(sweep, path)
+            mine = for_controller(sweep, path, suite.plant)
             try:
                 check_all(mine)
             except SweepError as err:

@@ -5,6 +5,7 @@ scenario files (run in the lockstep graph: faults, the safety supervisor), as YA
     version: 1
     sweeps: [moves.yaml, chapter5.yaml, pick_and_place.yaml, mismatch.yaml]
     graph: [fault_encoder_dropout.yaml]
+    plant: {back_emf_noise_std: 0.0}   # optional: mm_plant parameters set in every case
 
 Files are found next to the suite file. ``standard`` and ``quick`` name the shipped suites
 (config/score/). Every case runs with each controller under test in place of its scenario's
@@ -38,7 +39,7 @@ from mm_control.sweeps.sweep_file import SweepSpec, load_sweep
 from mm_msgs_py.validation import ParameterError
 
 SHIPPED = ("standard", "quick")
-KEYS = {"name", "version", "sweeps", "graph"}
+KEYS = {"name", "version", "sweeps", "graph", "plant"}
 
 
 class SuiteError(ValueError):
@@ -53,6 +54,7 @@ class Suite:
     source: Path
     sweeps: tuple[SweepSpec, ...]  # ROS-free parts
     graph: tuple[ScenarioSpec, ...]  # lockstep-graph parts
+    plant: dict[str, Any] = dataclasses.field(default_factory=dict)  # set in every case
 
     @property
     def label(self) -> str:
@@ -92,6 +94,11 @@ def load_suite(name: str | Path) -> Suite:
                 parts[key].append(load(path.parent / n))
             except (SweepError, ScenarioError) as err:
                 raise SuiteError(f"{path}: {key} {n}: {err}") from None
+    plant = raw.get("plant") or {}
+    if not isinstance(plant, dict) or not all(
+        isinstance(v, (bool, int, float, str)) for v in plant.values()
+    ):
+        raise SuiteError(f"{path}: plant must be a mapping of mm_plant parameters to scalars")
     if not parts["sweeps"] and not parts["graph"]:
         raise SuiteError(f"{path}: no sweeps and no graph scenarios: an empty suite")
     return Suite(
@@ -100,6 +107,7 @@ def load_suite(name: str | Path) -> Suite:
         path.resolve(),
         tuple(parts["sweeps"]),
         tuple(parts["graph"]),
+        dict(plant),
     )
 
 
@@ -116,13 +124,17 @@ def check_controller(path: Path) -> None:
         raise SuiteError(f"controller config {path}: {err}") from None
 
 
-def for_controller(part: Any, config: Path) -> Any:
-    """A sweep (or graph scenario) of the suite with ``config`` as its controller file."""
+def for_controller(part: Any, config: Path, plant: dict[str, Any] | None = None) -> Any:
+    """A sweep (or graph scenario) of the suite with ``config`` as its controller file (and
+    the suite's ``plant`` parameters over the scenario's)."""
+
+    def spec(s: ScenarioSpec) -> ScenarioSpec:
+        overrides = {**s.plant_overrides, **(plant or {})}
+        return dataclasses.replace(s, controller_config=config, plant_overrides=overrides)
+
     if isinstance(part, SweepSpec):
-        return dataclasses.replace(
-            part, base=dataclasses.replace(part.base, controller_config=config)
-        )
-    return dataclasses.replace(part, controller_config=config)
+        return dataclasses.replace(part, base=spec(part.base))
+    return spec(part)
 
 
 __all__ = [
