@@ -16,6 +16,6 @@ case "$cmd" in
   demo)  bash scripts/setup_env.sh && exec .venv/bin/mm_arm run config/scenarios/pick_and_place.yaml "$@" ;;
   test)  bash scripts/setup_env.sh && exec "$PY" -m pytest -q test "$@" ;;
   lint)  bash scripts/setup_env.sh && .venv/bin/ruff check . && exec .venv/bin/ruff format --check . ;;
-  bench) bash scripts/setup_env.sh && "$PY" bench/bench_plant.py "$@" && "$PY" bench/bench_graph.py && "$PY" bench/bench_recording.py && "$PY" bench/bench_recording.py --executor single && exec "$PY" bench/bench_sweep.py ;;
+  bench) bash scripts/setup_env.sh && "$PY" bench/bench_plant.py "$@" && "$PY" bench/bench_graph.py && "$PY" bench/bench_recording.py && "$PY" bench/bench_recording.py --executor single && "$PY" bench/bench_sweep.py && exec "$PY" bench/bench_score.py ;;
   *) echo "usage: ./run.sh {demo|test|setup|lint|bench} [args]" >&2; exit 2 ;;
 esac
