@@ -82,7 +82,12 @@ def test_the_plots_and_the_report_figures(capsys, tmp_path):
     )
     assert code == 0
     names = sorted(p.name for p in (tmp_path / "op").glob("*.png"))
-    assert names == ["equilibria.png", "fl_loop_controllers.png", "root_locus.png"]
+    assert names == [
+        "equilibria.png",
+        "fl_frequency_controllers.png",
+        "fl_loop_controllers.png",
+        "root_locus.png",
+    ]
     code, _, _ = run(capsys, "--figures", "report", "-o", str(tmp_path / "report"))
     assert code == 0
     pngs = sorted((tmp_path / "report").glob("*.png"))

@@ -3,6 +3,8 @@
     mm_arm linear [--model simplified|full] [--electrical inductive|quasi_static|both]
                   [--mass KG] [--angle DEG] [--nut M|balance] [--controller FILE ...]
                   [--plots DIR] [--json OUT]
+                  [--design-micro TS ZETA] [--design-macro TS ZETA] [--design-base FILE]
+                  [--export CONFIG.yaml]
     mm_arm linear --figures report [-o DIR]
 
 Defaults: the full model, both electrical models, 1 kg, 60 deg, the balance point, both shipped
@@ -12,8 +14,12 @@ chapter 3 at (m, phi) on the simplified model (section 3-2's PD against the desi
 root locus and the pole map, the three schemes with the gains of sections 3-3/3-5 and tables
 3-3/3-4: poles, damping, step, margins, Nyquist count), and the feedback-linearization loop of
 each controller file (error dynamics; continuous, lockstep and real-time poles and margins; a
-payload mismatch). A point outside the ranges, or a nut position without an equilibrium at
-the angle, exits with code 2 and a message naming it.
+payload mismatch; with ``--plots``, Bode and Nyquist plots of each loop broken at V_m and
+V_M: ``fl_frequency_<file>.png``). ``--design-micro`` / ``--design-macro`` place the FL servo
+poles (``fl_design``: 2 % settling time and damping per axis), analyse the result as above
+with the margins and the sensitivity peaks M_s, M_t, and ``--export`` writes it as a
+controller config the nodes and ``mm_arm score`` run. A point outside the ranges, or a nut
+position without an equilibrium at the angle, exits with code 2 and a message naming it.
 """
 
 from __future__ import annotations
@@ -94,6 +100,28 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--json", metavar="OUT", help="write every number as JSON ('-': stdout)")
     ap.add_argument(
+        "--design-micro",
+        nargs=2,
+        type=float,
+        metavar=("TS", "ZETA"),
+        help="place the tracking loop's poles: 2 %% settling time [s] and damping",
+    )
+    ap.add_argument(
+        "--design-macro",
+        nargs=2,
+        type=float,
+        metavar=("TS", "ZETA"),
+        help="place the balancing loop's poles: 2 %% settling time [s] and damping",
+    )
+    ap.add_argument(
+        "--design-base",
+        metavar="FILE",
+        help="the controller file the design starts from (default config/controllers.yaml)",
+    )
+    ap.add_argument(
+        "--export", metavar="CONFIG.yaml", help="write the designed controller config here"
+    )
+    ap.add_argument(
         "--figures", choices=("report",), help="write the report's chapter-3 figures instead"
     )
     ap.add_argument(
@@ -119,6 +147,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from mm_control.design.fl_design import AxisSpec
+
+    for spec in (args.design_micro, args.design_macro):  # (refused before any analysis)
+        if spec:
+            AxisSpec(*spec)
     if args.nut == "balance":
         nut = None
     else:
@@ -173,9 +206,17 @@ def _run(args: argparse.Namespace) -> int:
             f"point; at {eq.op.phi_deg:g} deg the macro actuator cannot move the link: "
             "not analysed)"
         )
+    designed = None
+    if args.design_micro or args.design_macro or args.export:
+        text, data["design"], designed = _design(args, eq, electrical[0])
+        out.append(text)
     print("\n\n".join(out))
     if args.plots:
         _plots(Path(args.plots), eq, results, files, electrical)
+        if designed is not None:
+            from mm_control.design.fl_design import frequency_figure
+
+            print(frequency_figure(designed, Path(args.plots) / "fl_frequency_design.png"))
     if args.json:
         text = json.dumps(json_value(data), indent=1)
         if args.json == "-":
@@ -185,6 +226,31 @@ def _run(args: argparse.Namespace) -> int:
             Path(args.json).write_text(text + "\n")
             print(f"\nnumbers written to {args.json}")
     return 0
+
+
+def _design(args: argparse.Namespace, eq: Equilibrium, electrical: str):
+    """The design section: placed gains, the sampled loops' margins and M_s / M_t; the
+    exported file."""
+    from mm_control.design.fl_design import AxisSpec, design, design_text, export_config
+
+    if eq.kind != "balance":
+        raise ValueError("the design is made at the balance point (give --nut balance)")
+    base_file = Path(args.design_base) if args.design_base else config_dir() / "controllers.yaml"
+    base, period = load_controller_config(base_file)
+    micro = AxisSpec(*args.design_micro) if args.design_micro else None
+    macro = AxisSpec(*args.design_macro) if args.design_macro else None
+    config, an, report = design(base, period, eq.op.mass, eq.op.phi, micro, macro, electrical)
+    text = design_text(report) + f"\n  (from {base_file.name}, at {eq.op.describe()})"
+    if args.export:
+        note = (
+            f"Designed by mm_arm linear from {base_file.name} at {eq.op.describe()}:\n"
+            f"micro {args.design_micro or 'as the base'}, "
+            f"macro {args.design_macro or 'as the base'} (2 % settling time [s], damping)"
+        )
+        path = export_config(config, period, Path(args.export), note)
+        text += f"\n  controller config written to {path}"
+        report["exported"] = str(path)
+    return text, report, an
 
 
 def _plots(
@@ -204,4 +270,7 @@ def _plots(
             paths.append(
                 figures.save(figures.fl_loop_figure(an, mm), out / f"fl_loop_{f.stem}.png")
             )
+            from mm_control.design.fl_design import frequency_figure
+
+            paths.append(frequency_figure(an, out / f"fl_frequency_{f.stem}.png"))
     print(f"\n{len(paths)} figures written to {out}")

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
@@ -70,6 +70,9 @@ class VoltageLoop:
     poles: np.ndarray  # 1/s, slowest first
     z_poles: np.ndarray | None
     margins: dict[str, Margins]  # "V_m", "V_M"
+    # the loop broken at each command (the other closed): L(s) or L(z), for Bode / Nyquist
+    # plots and the sensitivity peaks
+    broken: dict[str, ct.LTI] = field(default_factory=dict)
 
     @property
     def stable(self) -> bool:
@@ -119,12 +122,13 @@ def build_loop(
         plant = ct.ss(lin.A, lin.B, np.vstack([Cq, Cw]), np.zeros((4, 2)))
         law = ct.ss(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((2, 0)), K)
         H = ct.series(plant, law)  # V -> the law's answer dV = K y
-        margins = {}
+        margins, broken = {}, {}
         for i, name in enumerate(("V_m", "V_M")):
             mask = np.diag([0.0 if j == i else -1.0 for j in range(2)])  # close the other
-            margins[name] = margins_of(-ct.feedback(H, mask)[i, i])  # V = +K y: L = -H
+            broken[name] = -ct.feedback(H, mask)[i, i]  # V = +K y: L = -H
+            margins[name] = margins_of(broken[name])
         poles = sort_eigenvalues(np.linalg.eigvals(A))
-        return VoltageLoop("continuous", lin, None, 0, A, Cq, poles, None, margins)
+        return VoltageLoop("continuous", lin, None, 0, A, Cq, poles, None, margins, broken)
     Ad, Bd = _zoh(lin.A, lin.B, period)
     Cv, Dv = Cw.copy(), np.zeros((2, 2))
     if lin.electrical == "inductive":  # v = (V - R I)/k_b with I a state
@@ -137,15 +141,16 @@ def build_loop(
     alpha = 1.0 if tau_v <= 0 else 1.0 - math.exp(-period / tau_v)
     parts = (Ad, Bd, Cq, Cv, Dv, Kq, Kv, alpha, delay_periods)
     A = _sampled(*parts)[0]
-    margins = {}
+    margins, broken = {}, {}
     for i, name in enumerate(("V_m", "V_M")):
         Ai, Bi, Ci = _sampled(*parts, broken=i)
-        margins[name] = margins_of(-ct.ss(Ai, Bi, Ci, np.zeros((1, 1)), period))
+        broken[name] = -ct.ss(Ai, Bi, Ci, np.zeros((1, 1)), period)
+        margins[name] = margins_of(broken[name])
     z = np.linalg.eigvals(A)
     poles = sort_eigenvalues(np.log(z.astype(complex)) / period)
     C_xi = np.hstack([Cq, np.zeros((2, A.shape[0] - nx))])
     return VoltageLoop(
-        KINDS[delay_periods], lin, period, delay_periods, A, C_xi, poles, z, margins
+        KINDS[delay_periods], lin, period, delay_periods, A, C_xi, poles, z, margins, broken
     )
 
 
