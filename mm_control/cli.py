@@ -7,6 +7,7 @@
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
     mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
+    mm_arm score CONTROLLER_CONFIG [...] [--suite standard|quick|FILE.yaml] [-o DIR] [--json OUT]
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -39,6 +40,7 @@ VERB_HELP = {
     "up": "the graph as separate processes until Ctrl-C",
     "linear": "linear analysis: equilibria, chapter 3, the FL loop",
     "sweep": "many cases of a scenario (grid, Monte Carlo, Ray)",
+    "score": "rank controllers on a fixed suite (the report's criteria)",
 }
 
 
@@ -262,8 +264,16 @@ def cmd_sweep(argv: list[str]) -> int:
     return sweep_main(argv)
 
 
+def cmd_score(argv: list[str]) -> int:
+    from mm_control.score.command import main as score_main
+
+    return score_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "score":
+        return cmd_score(argv[1:])
     if argv and argv[0] == "up":
         return cmd_up(argv[1:])
     if argv and argv[0] == "linear":

@@ -53,7 +53,13 @@ class HBridge:
         self._v_max = params.max_voltage
         self._full = params.surge_duration
         self._continuous = params.continuous_current
-        self._quiet_current = params.continuous_current * (1.0 + AT_LIMIT_RTOL)
+        # (the common case of ``end_period``: a peak at most this, which trips nothing)
+        self._quiet_current = min(
+            params.continuous_current * (1.0 + AT_LIMIT_RTOL),
+            params.overcurrent_trip_current or math.inf,
+        )
+        self._per_period = 1.0 / period
+        self._settled = True  # the surge budget full and no thermal hold
         self._continuous_only = False
         # the thermal budget: I_th^2 relaxes to the period's mean I^2 with e^{-T/tau_th}
         tau = params.thermal_time_constant
@@ -114,22 +120,18 @@ class HBridge:
         current inside it [s], the integral of I^2 over it [A^2 s], whether it was held at
         the limit for part of it, and whether |I| ends it above the continuous current; then
         update the budgets and the limit in force for the next period."""
+        decay = self._thermal_decay
+        if decay is not None:
+            mean_square = square_integral * self._per_period
+            self._thermal_square = mean_square + (self._thermal_square - mean_square) * decay
+        if peak <= self._quiet_current and self._settled and not limited:
+            # the common case: a full surge budget, no thermal hold, at most the continuous
+            # current (so the thermal estimate cannot have reached its rating either)
+            self.status.time_above_continuous = 0.0
+            return
         s, h = self.status, self.period
         if peak > self._trip_current:
             self.trip(f"over-current {peak:.3g} A > {self._trip_current:g} A")
-        decay = self._thermal_decay
-        if decay is not None:
-            mean_square = square_integral / h
-            self._thermal_square = mean_square + (self._thermal_square - mean_square) * decay
-        if (
-            not limited
-            and above == 0.0
-            and s.surge_budget >= self._full
-            and not s.thermal_limited
-            and self._thermal_square < self._rated_square
-        ):
-            s.time_above_continuous = 0.0  # the common case: the limit stays the surge one
-            return
         if limited:
             s.current_limited_periods += 1
         if above > 0.0:
@@ -162,3 +164,4 @@ class HBridge:
             s.thermal_limited = True
         limited = self._continuous_only or s.thermal_limited
         s.current_limit = p.continuous_current if limited else p.surge_current
+        self._settled = s.surge_budget >= self._full and not s.thermal_limited

@@ -56,6 +56,7 @@ TRUTH_SAMPLE = (
     "micro_thermal_current",
     "macro_thermal_current",
 )
+NEAR_SQUARE = NEAR_LIMIT * NEAR_LIMIT
 # A GroundTruth from its 20 fields in order, skipping the NamedTuple's keyword parsing
 _new_ground_truth = partial(tuple.__new__, GroundTruth)
 
@@ -218,16 +219,16 @@ class JointPlant:
                 i0_m, i0_M, i_m, i_M = x0[MICRO_CURRENT], x0[MACRO_CURRENT], x[4], x[5]
             else:
                 i0_m, i0_M, i_m, i_M = q0_m, q0_M, q1_m, q1_M
-            near_m, near_M = NEAR_LIMIT * lim_m, NEAR_LIMIT * lim_M
-            if (
-                abs(q0_m) < near_m
-                and abs(q1_m) < near_m
-                and abs(i0_m) < near_m
-                and abs(i_m) < near_m
-                and abs(q0_M) < near_M
-                and abs(q1_M) < near_M
-                and abs(i0_M) < near_M
-                and abs(i_M) < near_M
+            near_m, near_M = NEAR_SQUARE * lim_m * lim_m, NEAR_SQUARE * lim_M * lim_M
+            if (  # (squares: a product costs less than a call of abs)
+                q0_m * q0_m < near_m
+                and q1_m * q1_m < near_m
+                and i0_m * i0_m < near_m
+                and i_m * i_m < near_m
+                and q0_M * q0_M < near_M
+                and q1_M * q1_M < near_M
+                and i0_M * i0_M < near_M
+                and i_M * i_M < near_M
             ):
                 # booked from the currents at its ends, linear in between
                 cont = self._continuous
