@@ -40,7 +40,7 @@ VERB_HELP = {
     "up": "the graph as separate processes until Ctrl-C",
     "linear": "linear analysis: equilibria, chapter 3, the FL loop",
     "sweep": "many cases of a scenario (grid, Monte Carlo, Ray)",
-    "score": "rank controllers on a fixed suite (the report's criteria)",
+    "score": "rank controllers on a versioned suite",
 }
 
 
