@@ -2,8 +2,12 @@
 
 A node's ``main`` is one line: ``return run_node(PlantNode, args)``. A configuration error
 (``ParameterError``) is reported in one line and exits with code 2; SIGINT/SIGTERM end the spin
-and exit with 0 (an exception a callback raises while the signal shuts the context down counts as
-part of that); any other exception propagates (non-zero exit). On the way out a node with
+and exit with 0; any other exception propagates (non-zero exit). A signal only asks for the stop
+(``STOP``): the spin loop ends between two callbacks, and the context is shut down after the
+executor and the nodes, so no callback ever runs on a context that is going away. (rclpy's own
+handler shuts the context down from the signal, while a callback may be running: a real-time
+plant's timer then failed to publish, "publisher's context is invalid", 1-2 stops in 10; the
+EventsExecutor logs such an exception as FATAL with a traceback.) On the way out a node with
 ``published_counts()`` prints ``[mm_arm] published {"topic": count, ...}`` (JSON) to stderr,
 and the Fast DDS shared-memory files it leaves orphaned are removed (``shm_cleanup``).
 """
@@ -19,6 +23,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -97,6 +102,8 @@ class PeerTimeoutError(RuntimeError):
 
 
 _RCLPY_UP = [False]
+# Set by SIGINT/SIGTERM once rclpy is up: the spin ends at its next turn (see the docstring).
+STOP = threading.Event()
 
 
 def serve_trigger(node: Any, name: str, action: Callable[[], str]) -> Any:
@@ -112,11 +119,12 @@ def serve_trigger(node: Any, name: str, action: Callable[[], str]) -> Any:
     return node.create_service(Trigger, name, answer)
 
 
-def _let_rclpy_shut_down(signum: int, frame: Any) -> None:
-    """The Python-level handler behind rclpy's: nothing to do (rclpy shuts the context down).
-    Before rclpy.init has put its handler in front, stop as Ctrl-C would."""
+def _request_stop(signum: int, frame: Any) -> None:
+    """SIGINT/SIGTERM: ask the spin to end (``STOP``); it runs between two bytecodes of the
+    main thread, so it only sets a flag. Before rclpy is up, stop as Ctrl-C would."""
     if not _RCLPY_UP[0]:
         raise KeyboardInterrupt
+    STOP.set()
 
 
 def cheapest_executor() -> Any:
@@ -196,7 +204,7 @@ class ProcessSpinner:
         self.executor.spin_until_future_complete(self._slice, timeout_sec=seconds)
 
     def _finished(self) -> bool:
-        return any(node.finished for node in self._finishing)
+        return STOP.is_set() or any(node.finished for node in self._finishing)
 
     def spin(self) -> None:
         import rclpy
@@ -220,8 +228,8 @@ class ProcessSpinner:
             if polled is not None and time.monotonic() >= next_poll:
                 next_poll = time.monotonic() + self.POLL_SLICE
                 polled.spin_once(timeout_sec=0.0)
-        if bus is not None and ok():  # a node finished: what its last sample said is heard
-            bus.flush()
+        if bus is not None and ok() and not STOP.is_set():
+            bus.flush()  # a node finished: what its last sample said is heard
 
     def shutdown(self) -> None:
         for executor in (self.executor, self.polled):
@@ -252,17 +260,18 @@ def run_nodes(
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     from mm_msgs_py import intra_process as bus_module
     from mm_msgs_py.parameters import composed_nodes
     from mm_msgs_py.shm_cleanup import mapped_segments, orphaned_segments_removed
 
-    # rclpy's signal handler shuts the context down and then calls the handler it replaced;
-    # Python's default one would raise KeyboardInterrupt at any bytecode of a running callback
-    # (between a publish and its count, say). A no-op there lets the callback finish and the
-    # spin loop below end on the shut-down context instead.
+    # Not rclpy's signal handler (it shuts the context down under a running callback), nor
+    # Python's default one (KeyboardInterrupt at any bytecode of a callback, between a publish
+    # and its count, say): a flag the spin loop reads between callbacks.
+    STOP.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _let_rclpy_shut_down)
+        signal.signal(sig, _request_stop)
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID`: every thread's stack (a C handler)
         faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     nodes: list[Any] = []
@@ -271,7 +280,10 @@ def run_nodes(
     code = EXIT_OK
     grace, teardown_deadline = SHUTDOWN_GRACE, TEARDOWN_DEADLINE
     try:
-        rclpy.init(args=list(args) if args is not None else None)
+        rclpy.init(
+            args=list(args) if args is not None else None,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
     except Exception as err:  # rcl could not parse the command line: nothing has started
         print(
             f"[mm_arm] cannot start: {type(err).__name__}: {err} (check the --ros-args; a -p "
@@ -281,6 +293,8 @@ def run_nodes(
         return EXIT_CONFIG_ERROR
     try:
         _RCLPY_UP[0] = True
+        # (from now on: a stop asked for while the nodes are built is bounded too)
+        guard = ShutdownGuard(rclpy.get_default_context(), grace, STOP)
         if intra_process is None:
             intra_process = len(node_factories) > 1
         bus = bus_module.IntraProcess() if intra_process else None
@@ -293,7 +307,7 @@ def run_nodes(
         recorder = any(getattr(n, "polls_subscriptions", False) for n in nodes)
         if recorder:
             grace, teardown_deadline = RECORDER_SHUTDOWN_GRACE, RECORDER_TEARDOWN_DEADLINE
-        ShutdownGuard(nodes[0].context, grace)
+        guard.grace = grace
         # What exists now lives as long as the nodes: keep it out of the collector's way (full
         # collections of 0.1-0.2 s were seen otherwise, longer than the real-time watchdog).
         gc.collect()
@@ -309,8 +323,8 @@ def run_nodes(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK
     except Exception:
-        # A signal shuts the context down while a callback may still be running (a timer
-        # querying the graph, say): what that callback raises then is part of shutting down.
+        # The context shut down by someone else while a callback ran (an external
+        # rclpy.shutdown): what that callback raises then is part of shutting down.
         if rclpy.ok():
             code = EXIT_RUNTIME_ERROR  # (what the traceback's exit will be)
             raise

@@ -2,7 +2,7 @@
 
 Two guards, both armed by ``node_runtime.run_nodes``:
 
-* ``ShutdownGuard``: the spin has not returned ``grace`` s after rclpy's context went down.
+* ``ShutdownGuard``: the process still runs ``grace`` s after a signal asked it to stop.
 * ``ExitDeadline``: the teardown after the spin (executor, nodes, rcl) has not returned.
 
 rclpy calls into rcl and the middleware without releasing the GIL. A teardown call that does
@@ -22,6 +22,7 @@ import faulthandler
 import functools
 import os
 import sys
+import threading
 import time
 from typing import Any
 
@@ -121,29 +122,29 @@ class ExitDeadline:
 
 
 class ShutdownGuard:
-    """Ends the process if its spin is still running ``grace`` s after rclpy's context shut
-    down.
+    """Ends the process if it is still running ``grace`` s after a stop was asked for
+    (``stop`` set: a signal, ``node_runtime.STOP``) or rclpy's context shut down.
 
-    A node must stop on SIGINT/SIGTERM. rclpy's signal handler shuts the context down and the
-    spin returns. A daemon thread watches the context; once it is down, and the process still
-    runs ``grace`` s later, the thread prints every thread's stack (to find the cause) and
-    exits with ``EXIT_OK``: the signal asked for the stop. The teardown after the spin has its
-    own ``ExitDeadline`` (shorter): this thread cannot run while a stuck C call holds the GIL.
+    A node must stop on SIGINT/SIGTERM: the signal sets ``stop``, the spin returns and the
+    teardown follows. A daemon thread watches both; once either says stop, and the process
+    still runs ``grace`` s later, the thread prints every thread's stack (to find the cause)
+    and exits with ``EXIT_OK``: the signal asked for the stop. The teardown after the spin has
+    its own ``ExitDeadline`` (shorter): this thread cannot run while a stuck C call holds the
+    GIL.
     """
 
-    def __init__(self, context: Any, grace: float) -> None:
-        import threading
-
+    def __init__(self, context: Any, grace: float, stop: threading.Event | None = None) -> None:
         self.context, self.grace = context, grace
+        self.stop = stop if stop is not None else threading.Event()
         threading.Thread(target=self._watch, name="mm_arm_shutdown_guard", daemon=True).start()
 
     def _watch(self) -> None:
-        while self.context.ok():
-            time.sleep(0.2)
+        while self.context.ok() and not self.stop.wait(0.2):
+            pass
         time.sleep(self.grace)
         ExitDeadline(3.0, EXIT_OK)  # (should printing the stacks itself get stuck)
         print(
-            f"[mm_arm] still shutting down {self.grace:g} s after the context did: exiting now "
+            f"[mm_arm] still shutting down {self.grace:g} s after the stop: exiting now "
             "(the stacks below show where it was)",
             file=sys.stderr,
             flush=True,

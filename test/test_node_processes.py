@@ -83,3 +83,32 @@ def test_sigusr1_prints_every_threads_stack_and_the_node_runs_on(tmp_path):
     text = log.read_text()
     assert "Current thread" in text and "in run_nodes" in text, text  # the main thread's
     assert "in _watch" in text, text  # and the others' (ShutdownGuard's thread)
+
+
+def test_a_real_time_plant_stopped_by_sigint_prints_no_traceback(tmp_path):
+    """A lone real-time plant publishes from a 1 kHz timer: SIGINT must end the spin between
+    two ticks, not shut the context down under one (rclpy's own handler did: "FATAL ...
+    Failed to publish: publisher's context is invalid" and a traceback, 1-2 stops in 10)."""
+    args = [sys.executable, "-m", "mm_sim.node.plant_node", "--ros-args"]
+    args += ["-r", f"__ns:=/rt_stop_{os.getpid()}", "-p", "mode:=realtime"]
+    for run in range(5):
+        log = tmp_path / f"plant_{run}.log"
+        with log.open("w") as out:
+            proc = subprocess.Popen(args, env=dict(os.environ), stdout=out, stderr=out)
+        try:
+            deadline = time.monotonic() + 20.0
+            while "starting realtime" not in log.read_text():
+                assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+                time.sleep(0.05)
+            time.sleep(0.5 + 0.1 * run)  # (ticking: the stop lands at various phases)
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(timeout=10.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        text = log.read_text()
+        assert code == 0, text
+        for word in ("Traceback", "FATAL", "context is invalid", "Error occurred"):
+            assert word not in text, f"stop {run}: {word!r} in the output\n{text}"
+        assert '[mm_arm] published {"' in text, text  # it reached the normal end
