@@ -85,8 +85,8 @@ def graph_for(tmp_path: Path, namespace: str, events: str, duration: float = 2.5
 
 
 def trip_time(supervisor) -> float:
-    """The plant time of a supervisor's trip, from its reason ("t=0.412 s: ...")."""
-    return float(supervisor.reason.split("s:")[0].removeprefix("t="))
+    """The plant time of a supervisor's trip, from its reason ("plant t=0.412 s: ...")."""
+    return float(supervisor.reason.split("s:")[0].removeprefix("plant t="))
 
 
 def run_to_end(graph: LockstepGraph):

@@ -33,6 +33,7 @@ reach the same verdict at the same sample without talking to each other.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from mm_control.laws.measurement import Measurement
@@ -98,6 +99,11 @@ class _CountWatch:
         return abs(self.emf_angle) / held if held > 0 else 0.0
 
 
+def plant_time_text(t: float) -> str:
+    """A trip's time as its reason names it, for a ``t`` that is plant time [s]."""
+    return f"plant t={t:.3f} s"
+
+
 class SafetySupervisor:
     """See the module docstring. ``update`` returns the verdict for this sample."""
 
@@ -106,6 +112,9 @@ class SafetySupervisor:
         self._tr = transmission
         self.mode = OK
         self.reason = ""
+        # how a reason names the time of a trip (a node whose t is a wall-clock stamp gives
+        # plant time instead: mm_msgs_py.plant_clock.PlantClock.describe_seconds)
+        self.describe_time: Callable[[float], str] = plant_time_text
         self.hold_angle = math.nan
         self.trips = 0
         self._watch = (_CountWatch(), _CountWatch())
@@ -205,7 +214,7 @@ class SafetySupervisor:
     def _trip(self, mode: int, t: float, phi: float, reason: str) -> Verdict:
         if self.mode == OK:
             self.hold_angle = phi
-        self.mode, self.reason = mode, f"t={t:.3f} s: {reason}"
+        self.mode, self.reason = mode, f"{self.describe_time(t)}: {reason}"
         self.trips += 1
         return self._verdict(True)
 

@@ -70,6 +70,7 @@ from mm_msgs_py.messages import (
 )
 from mm_msgs_py.node_runtime import LogThrottle, serve_trigger
 from mm_msgs_py.parameters import refuse_run_time_changes
+from mm_msgs_py.plant_clock import PlantClock
 from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
@@ -114,6 +115,8 @@ class ControllerNode(Node):
         self.plans_received = 0
         self.last_trajectory: TrajectoryKnots | None = None  # the latest plan taken, as sent
         self.supervisor = SafetySupervisor(self.config.supervisor, transmission)
+        self.plant_clock = PlantClock(self)  # (log lines and trip reasons say plant time)
+        self.supervisor.describe_time = self.plant_clock.describe_seconds
         self._last_t = 0.0
         self._last_stamp: int | None = None
         self.answered = 0
@@ -228,7 +231,7 @@ class ControllerNode(Node):
             self._set_plan(CubicPlan.hold(self._last_t, verdict.hold_angle))
         self._publish_safety(verdict, round(self._last_t * 1e9), "reset")
         message = (
-            f"supervisor reset at t={self._last_t:.3f} s: holding "
+            f"supervisor reset at {self.plant_clock.describe_seconds(self._last_t)}: holding "
             f"{math.degrees(verdict.hold_angle):.2f} deg until the next plan"
         )
         self.get_logger().info(message)
@@ -382,7 +385,8 @@ class ControllerNode(Node):
                 self.rejected_samples += 1
                 if self._implausible_log.due():
                     self.get_logger().warning(
-                        f"implausible feedback at t={fb.stamp_ns * 1e-9:.3f} s ({reason}): "
+                        f"implausible feedback at {self.plant_clock.describe(fb.stamp_ns)} "
+                        f"({reason}): "
                         "holding the last command" + self._implausible_log.and_more()
                     )
                 if self.supervisor.mode == ZEROED:
@@ -423,7 +427,9 @@ class ControllerNode(Node):
         self._volts = volts = min(max(volts, -MAX_VOLTAGE), MAX_VOLTAGE)
         self._command_pub.publish(float64_cdr(volts))
         if not self.answered:  # (a restarted process says where it took over)
-            self.get_logger().info(f"first sample answered: t={t:.3f} s")
+            self.get_logger().info(
+                f"first sample answered: {self.plant_clock.describe(fb.stamp_ns)}"
+            )
         self.answered += 1
 
     def _publish_state(self, t: float, stamp_ns: int, mode: int) -> None:

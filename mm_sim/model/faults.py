@@ -237,7 +237,7 @@ class FaultInjector:
             if fault.kind == "overcurrent_trip":
                 amp = plant.micro_amplifier if motor == 0 else plant.macro_amplifier
                 if i not in self._tripped:
-                    amp.trip(f"injected over-current at t={fault.start:g} s")
+                    amp.trip(f"injected over-current at plant t={fault.start:g} s")
                     self._tripped.add(i)
                 elif not amp.status.tripped:  # reset since the last period: the fault ends
                     self._end(i, fault, plant.stamp_ns)

@@ -118,7 +118,7 @@ class LockstepStepping(Stepping):
                 if answer is None
             ]
             raise PeerTimeoutError(
-                f"mm_plant: no answer to the sample at t={node.plant.time:.3f} s for "
+                f"mm_plant: no answer to the sample at plant t={node.plant.time:.3f} s for "
                 f"{waited:.1f} s on " + ", ".join(silent)
             )
         if waited > self.resend_period * (1 + self.resends_for_sample):

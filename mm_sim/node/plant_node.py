@@ -234,7 +234,7 @@ class PlantNode(Node):
             if change.name == "payload_mass":
                 self.plant.set_payload_mass(float(change.value))
                 self.get_logger().info(
-                    f"payload mass -> {change.value} kg at t={self.plant.time:.3f} s"
+                    f"payload mass -> {change.value} kg at plant t={self.plant.time:.3f} s"
                 )
         for fault in faults:
             self._schedule_now(fault)
@@ -279,7 +279,7 @@ class PlantNode(Node):
         amplifiers = (("micro", self.plant.micro_amplifier), ("macro", self.plant.macro_amplifier))
         reset = [name for name, amp in amplifiers if amp.reset()]
         message = (
-            f"{' and '.join(reset)} amplifier reset at t={self.plant.time:.3f} s"
+            f"{' and '.join(reset)} amplifier reset at plant t={self.plant.time:.3f} s"
             if reset
             else "no amplifier was tripped"
         )
@@ -302,7 +302,8 @@ class PlantNode(Node):
                 )
             )
             self.get_logger().warning(
-                f"fault {ev.index} {ev.fault.kind} {ev.event} at t={ev.stamp_ns * 1e-9:.3f} s"
+                f"fault {ev.index} {ev.fault.kind} {ev.event} at "
+                f"plant t={ev.stamp_ns * 1e-9:.3f} s"
             )
         self._fault_pub.publish(arr)
 
@@ -356,7 +357,7 @@ class PlantNode(Node):
     def _start(self, why: str) -> None:
         self.started = True
         self.started_at = time.perf_counter()  # (for runners: wall time from sample 0)
-        self.get_logger().info(f"{why} {self.mode} at t=0")
+        self.get_logger().info(f"{why} {self.mode} at plant t=0")
         self.stepping.start()
 
     def _supervise(self) -> None:
@@ -399,7 +400,7 @@ class PlantNode(Node):
             self.finished = True
             for callback in self.finish_callbacks:  # (a spinner stops at once, not later)
                 callback()
-            self.get_logger().info(f"duration reached at t={self.plant.time:.3f} s")
+            self.get_logger().info(f"duration reached at plant t={self.plant.time:.3f} s")
 
     def publish_sample(self, resend: bool = False) -> None:
         """Send the present sample (``resend``: the pending one again, lockstep)."""
