@@ -7,6 +7,7 @@
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
     mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
+    mm_arm goal DEG:S [DEG:S ...] [--ns NAME] [--timeout S] [--json]
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -14,7 +15,8 @@ time, with a progress line (plant time / end time, real-time factor); then print
 summary and writes the bag (OUT_DIR/bag) and the plots (OUT_DIR/plots). ``--realtime`` runs the
 same nodes as separate processes on the wall clock instead. ``up`` starts the graph as separate
 processes and keeps it running until Ctrl-C (``mm_control.runs.bringup``). ``sweep`` runs
-many cases of a scenario in the ROS-free closed loop (``mm_control.sweeps``).
+many cases of a scenario in the ROS-free closed loop (``mm_control.sweeps``). ``goal`` sends a
+goal to a running graph and prints the planner's verdict (``mm_control.runs.goal_client``).
 
 cli: the top room; it may import every other one, and none imports it.
 """
@@ -241,6 +243,12 @@ def cmd_up(argv: list[str]) -> int:
     return up_main(argv)
 
 
+def cmd_goal(argv: list[str]) -> int:
+    from mm_control.runs.goal_client import main as goal_main
+
+    return goal_main(argv)
+
+
 def cmd_linear(argv: list[str]) -> int:
     from mm_control.design.command import main as linear_main
 
@@ -259,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_up(argv[1:])
     if argv and argv[0] == "linear":
         return cmd_linear(argv[1:])
+    if argv and argv[0] == "goal":
+        return cmd_goal(argv[1:])
     if argv and argv[0] == "sweep":
         return cmd_sweep(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
@@ -276,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--executor", default="events", choices=("events", "single"))
     for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
+    sub.add_parser("goal", help="send a goal to a running graph, print the planner's verdict")
     args = ap.parse_args(argv)
     return cmd_run(args)
 

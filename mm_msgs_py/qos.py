@@ -10,9 +10,11 @@
 | plant/diagnostics     | reliable    | volatile        | 10    |                             |
 | goal                  | reliable    | volatile        | 10    |                             |
 | trajectory            | reliable    | transient local | 1     | latched for late joiners    |
+| goal_status           | reliable    | transient local | 1     | the latest goal's verdict   |
 
 A plain default-QoS (reliable, volatile, keep last 10) publisher or subscriber matches every
-topic but ``trajectory``, where a subscriber needs transient local to get the latched plan.
+topic but ``trajectory`` and ``goal_status``, where a subscriber needs transient local to get the
+latched message.
 Real-time mode uses the same profiles: every topic stays reliable so a plain default-QoS
 (reliable, keep last 10) publisher or subscriber always matches; keep-last bounds the latency.
 """
@@ -53,6 +55,7 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     topics.FAULTS: EVENT_QOS,
     topics.GOAL: EVENT_QOS,
     topics.TRAJECTORY: LATCHED_QOS,
+    topics.GOAL_STATUS: LATCHED_QOS,
     topics.TRACKING_STATE: STREAM_QOS,
     topics.BALANCING_STATE: STREAM_QOS,
     topics.TRACKING_SAFETY: LATCHED_QOS,

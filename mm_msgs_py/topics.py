@@ -7,6 +7,7 @@
 | micro_motor/voltage_command   | std_msgs/msg/Float64 [V]       | tracking -> plant       |
 | macro_motor/voltage_command   | std_msgs/msg/Float64 [V]       | balancing -> plant      |
 | goal                          | trajectory_msgs/msg/JointTrajectory | user -> planner    |
+| goal_status                   | diagnostic_msgs/msg/DiagnosticArray | planner -> user    |
 | trajectory                    | trajectory_msgs/msg/JointTrajectory | planner -> tracking |
 | payload/mass_estimate         | std_msgs/msg/Float64 [kg]      | tracking -> balancing   |
 | plant/ground_truth            | sensor_msgs/msg/JointState     | plant -> recorder/tests |
@@ -30,6 +31,7 @@ MOTOR_FEEDBACK = "motors/feedback"
 MICRO_VOLTAGE_COMMAND = "micro_motor/voltage_command"
 MACRO_VOLTAGE_COMMAND = "macro_motor/voltage_command"
 GOAL = "goal"
+GOAL_STATUS = "goal_status"  # the planner's verdict on each goal (mm_msgs_py.goal_status)
 TRAJECTORY = "trajectory"
 MASS_ESTIMATE = "payload/mass_estimate"
 GROUND_TRUTH = "plant/ground_truth"
@@ -76,6 +78,7 @@ TOPIC_TYPES: dict[str, str] = {
     MICRO_VOLTAGE_COMMAND: "std_msgs/msg/Float64",
     MACRO_VOLTAGE_COMMAND: "std_msgs/msg/Float64",
     GOAL: "trajectory_msgs/msg/JointTrajectory",
+    GOAL_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
     TRAJECTORY: "trajectory_msgs/msg/JointTrajectory",
     MASS_ESTIMATE: "std_msgs/msg/Float64",
     GROUND_TRUTH: "sensor_msgs/msg/JointState",

@@ -8,6 +8,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -18,6 +19,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from mm_control.nodes.planner_node import PlannerNode, knots_to_plan  # noqa: E402
 from mm_msgs_py import topics  # noqa: E402
+from mm_msgs_py.goal_status import GoalStatus  # noqa: E402
 from mm_msgs_py.messages import (  # noqa: E402
     GoalPoint,
     MotorFeedback,
@@ -51,6 +53,17 @@ class FakeArm(Node):
             lambda m: self.plans.append(TrajectoryKnots.from_msg(m)),
             qos_for(topics.TRAJECTORY),
         )
+
+    def listen_status(self) -> list[GoalStatus]:
+        """Subscribe to the latched goal_status; the verdicts heard, in order."""
+        heard: list[GoalStatus] = []
+        self.create_subscription(
+            DiagnosticArray,
+            topics.GOAL_STATUS,
+            lambda m: heard.append(GoalStatus.from_msg(m)),
+            qos_for(topics.GOAL_STATUS),
+        )
+        return heard
 
     def send_clock(self, t: float) -> None:
         msg = Clock()
@@ -157,6 +170,7 @@ def test_goal_mid_motion_blends_without_a_jump(graph):
 )
 def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, reason):
     planner, arm, ex = graph
+    heard = arm.listen_status()
     arm.send_feedback(0.0, math.radians(60.0))
     assert spin_until(ex, lambda: planner._measured_phi is not None, 5.0)
     arm.goals.publish(goal_msg([GoalPoint(math.radians(100.0), 2.0)]))
@@ -166,6 +180,40 @@ def test_bad_goals_are_rejected_and_the_running_plan_continues(graph, point, rea
     assert spin_until(ex, lambda: len(planner.rejected) == 1, 5.0)
     assert reason in planner.rejected[0]
     assert planner.plan is running and planner.plans_published == 2
+    # ... and the sender is told, on goal_status (latched: the latest verdict at least)
+    assert spin_until(ex, lambda: bool(heard) and heard[-1].sequence == 2, 5.0), heard
+    assert not heard[-1].accepted and reason in heard[-1].reason
+
+
+def test_every_goal_gets_a_latched_status_naming_it_with_the_plan_times(graph):
+    planner, arm, ex = graph
+    heard = arm.listen_status()
+    arm.send_feedback(1.0, math.radians(60.0))
+    assert spin_until(ex, lambda: planner.plans_published == 1, 5.0)
+    goal = goal_msg([GoalPoint(math.radians(80.0), 2.0)])
+    goal.header.stamp.sec, goal.header.frame_id = 4, "mine-1"
+    arm.goals.publish(goal)
+    assert spin_until(ex, lambda: len(heard) == 1, 5.0)
+    ok = heard[0]
+    assert ok.accepted and ok.reason == "accepted" and ok.goal_id == "mine-1"
+    assert (ok.sequence, ok.goal_stamp_ns) == (1, 4_000_000_000)
+    # plant time (lockstep, sim time: the stamps are plant time): received at the feedback's
+    # 1.0 s, planned from the stamp 4 s for 2 s
+    assert ok.received == pytest.approx(1.0, abs=1e-9)
+    assert (ok.plan_start, ok.plan_end) == pytest.approx((4.0, 6.0), abs=1e-9)
+    assert (ok.plan_start_stamp_ns, ok.plan_end_stamp_ns) == (4_000_000_000, 6_000_000_000)
+    assert ok.target == pytest.approx(math.radians(80.0), abs=1e-9) and ok.segments == 1
+    bad = goal_msg([GoalPoint(math.radians(170.0), 2.0)])
+    bad.header.frame_id = "mine-2"
+    arm.goals.publish(bad)
+    assert spin_until(ex, lambda: len(heard) == 2, 5.0)
+    no = heard[1]
+    assert not no.accepted and "outside the link range" in no.reason
+    assert (no.sequence, no.goal_stamp_ns, no.goal_id) == (2, 0, "mine-2")
+    assert math.isnan(no.plan_start) and "rejected at plant t=1.000 s" in no.summary()
+    late = arm.listen_status()  # joins afterwards: the latest verdict is latched
+    assert spin_until(ex, lambda: len(late) == 1, 5.0)
+    assert (late[0].sequence, late[0].goal_id, late[0].reason) == (2, "mine-2", no.reason)
 
 
 def test_receipt_time_follows_the_plant_clock_without_sim_time(namespace, executor):

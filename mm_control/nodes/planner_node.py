@@ -16,8 +16,11 @@ it too); after it the planner unsubscribes from ``motors/feedback`` where its cl
 time, so it wakes for goals and safety verdicts only. A new goal starts from the reference of
 the present plan at the start time, so it blends without a jump. A goal outside the link
 range, with a non-positive duration or non-increasing times, or before any feedback, is
-rejected with a logged reason, and the running plan continues. Feedback is taken raw: after
-the first sample only its stamp is read (8 bytes).
+rejected with a logged reason, and the running plan continues. Every goal gets a verdict on
+``goal_status`` (latched; ``mm_msgs_py.goal_status``): accepted with the plan's start and end,
+or rejected with the reason, naming the goal by its header stamp, its frame_id and its
+sequence number here. Log lines and verdicts give plant time (``mm_msgs_py.plant_clock``).
+Feedback is taken raw: after the first sample only its stamp is read (8 bytes).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from mm_control.laws.planner import (
     replan,
 )
 from mm_msgs_py import topics
+from mm_msgs_py.goal_status import ACCEPTED, GoalStatus
 from mm_msgs_py.intra_process import end_subscription, sample_subscription
 from mm_msgs_py.messages import (
     MessageFormatError,
@@ -55,6 +59,7 @@ from mm_msgs_py.parameters import (
     read_config,
     refuse_run_time_changes,
 )
+from mm_msgs_py.plant_clock import PlantClock
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
@@ -102,6 +107,9 @@ class PlannerNode(Node):
         self.plans_published = 0
         self.last_trajectory: TrajectoryKnots | None = None  # the latest plan sent
         self.rejected: list[str] = []
+        self.goals_received = 0  # (the sequence number goal_status names a goal by)
+        self.last_status: GoalStatus | None = None
+        self.plant_clock = PlantClock(self)
         self._latest_feedback_ns: int | None = None
         self._measured_phi: float | None = None
         self._pub = self.create_publisher(
@@ -113,6 +121,10 @@ class PlannerNode(Node):
             topics.MOTOR_FEEDBACK,
             self._on_feedback,
             qos_for(topics.MOTOR_FEEDBACK),
+        )
+        # (before the goal subscription: a client that hears the status hears every verdict)
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, topics.GOAL_STATUS, qos_for(topics.GOAL_STATUS)
         )
         self.create_subscription(JointTrajectory, topics.GOAL, self._on_goal, qos_for(topics.GOAL))
         # The tracking controller's supervisor: after a trip the arm holds elsewhere than the
@@ -173,7 +185,16 @@ class PlannerNode(Node):
         return self._latest_feedback_ns * 1e-9
 
     def _on_goal(self, msg: JointTrajectory) -> None:
-        start = max(self.now_s(), stamp_to_ns(msg.header.stamp) * 1e-9)
+        now = self.now_s()
+        goal_stamp_ns = stamp_to_ns(msg.header.stamp)
+        start = max(now, goal_stamp_ns * 1e-9)
+        self.goals_received += 1
+        verdict = {
+            "sequence": self.goals_received,
+            "goal_stamp_ns": goal_stamp_ns,
+            "goal_id": msg.header.frame_id,
+            "received": self._plant_seconds(now),
+        }
         try:
             points = [
                 ViaPoint(p.position, p.time_from_start, p.velocity)
@@ -189,14 +210,42 @@ class PlannerNode(Node):
             plan = replan(self.plan, start, points, self.limits)
         except (PlanningError, MessageFormatError) as err:
             self.rejected.append(str(err))
-            self.get_logger().error(f"goal rejected: {err}")
+            self._publish_status(GoalStatus(accepted=False, reason=str(err), **verdict), now)
+            self.get_logger().error(
+                f"goal {self.goals_received} rejected at {self.plant_clock.describe_seconds(now)}"
+                f": {err}"
+            )
             return
         self._publish(plan)
         end = plan.knots[-1]
-        self.get_logger().info(
-            f"plan {self.plans_published}: from t={start:.3f} s to {end.pos:.4f} rad at "
-            f"t={end.t:.3f} s ({len(plan.knots) - 1} segment(s))"
+        self._publish_status(
+            GoalStatus(
+                accepted=True,
+                reason=ACCEPTED,
+                plan_start=self._plant_seconds(start),
+                plan_end=self._plant_seconds(end.t),
+                plan_start_stamp_ns=round(start * 1e9),
+                plan_end_stamp_ns=round(end.t * 1e9),
+                target=end.pos,
+                segments=len(plan.knots) - 1,
+                **verdict,
+            ),
+            now,
         )
+        self.get_logger().info(
+            f"goal {self.goals_received} -> plan {self.plans_published}: from "
+            f"{self.plant_clock.describe_seconds(start)} to {end.pos:.4f} rad at "
+            f"{self.plant_clock.describe_seconds(end.t)} ({len(plan.knots) - 1} segment(s))"
+        )
+
+    def _plant_seconds(self, t: float) -> float:
+        """Plant time [s] of a time on this node's plant clock (NaN: origin not heard yet)."""
+        seconds = self.plant_clock.seconds(round(t * 1e9))
+        return math.nan if seconds is None else seconds
+
+    def _publish_status(self, status: GoalStatus, now: float) -> None:
+        self.last_status = status
+        self._status_pub.publish(status.to_msg(round(now * 1e9)))
 
     def _publish(self, plan: CubicPlan) -> None:
         self.plan = plan
