@@ -139,3 +139,80 @@ def test_up_with_a_bad_parameter_stops_and_names_it(namespace, tmp_path):
     assert "payload_mass" in text and "99" in text, text
     pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", text)]
     assert pids and [p for p in pids if Path(f"/proc/{p}").exists()] == []
+
+
+def mm_arm_goal(namespace: str, *points: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "mm_control.cli", "goal", *points, "--ns", namespace],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_two_namespaced_lockstep_joints_each_keep_their_own_clock(tmp_path):
+    """Two ``mm_arm up --ns`` lockstep graphs at once, each recorded and sent a goal: each
+    plant publishes its clock into its namespace and each bag holds only its own joint's clock,
+    strictly increasing, every tick its plant sent (no ``/clock`` shared between the two: it
+    was, and a bag held both plants' times, jumping back and forth)."""
+    from rosbags.highlevel import AnyReader
+
+    from mm_msgs_py.node_runtime import published_counts_in
+
+    tag = f"{os.getpid()}"
+    joints = {f"/j1_{tag}": None, f"/j2_{tag}": None}
+    procs, outs = {}, {}
+    try:
+        for ns in joints:
+            name = ns.strip("/")
+            procs[ns] = mm_arm_up(
+                "--ns", ns, "--record", str(tmp_path / f"bag_{name}"),
+                "--log-dir", str(tmp_path / f"logs_{name}"),
+            )  # fmt: skip
+            outs[ns] = Output(procs[ns])
+        for ns in joints:
+            assert outs[ns].wait_for(procs[ns], "Ctrl-C", STARTUP_TIMEOUT), outs[ns].text
+        # a goal each (the planner's verdict comes back on goal_status), and a bad one
+        for ns in joints:
+            sent = mm_arm_goal(ns, "100:1", "80:2")
+            assert sent.returncode == 0, sent.stdout + sent.stderr
+            assert "accepted: plan from plant t=" in sent.stdout, sent.stdout
+        refused = mm_arm_goal(next(iter(joints)), "175:1")
+        assert refused.returncode == 1, refused.stdout + refused.stderr
+        assert "rejected" in refused.stdout and "link range" in refused.stdout, refused.stdout
+        time.sleep(2.0)  # (both run on: lockstep, as fast as their controllers answer)
+        for ns in joints:
+            assert procs[ns].poll() is None, outs[ns].text
+            procs[ns].send_signal(signal.SIGINT)
+        for ns in joints:
+            assert procs[ns].wait(timeout=STOP_TIMEOUT) == 0, outs[ns].text
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    for ns in joints:
+        name = ns.strip("/")
+        plant_log = (tmp_path / f"logs_{name}" / "mm_plant.log").read_text()
+        sent = published_counts_in(plant_log)
+        assert sent is not None and sent.get(f"{ns}/clock", 0) > 100, plant_log[-2000:]
+        with AnyReader([tmp_path / f"bag_{name}"]) as reader:
+            names = {c.topic for c in reader.connections}
+            assert f"{ns}/clock" in names, names
+            assert "/clock" not in names and not any(
+                n.endswith("/clock") and not n.startswith(ns + "/") for n in names
+            ), names  # no other joint's clock, and no global one
+            ticks, verdicts = [], []
+            for conn, _, raw in reader.messages():
+                if conn.topic == f"{ns}/clock":
+                    clock = reader.deserialize(raw, conn.msgtype).clock
+                    ticks.append(clock.sec * 1_000_000_000 + clock.nanosec)
+                elif conn.topic == f"{ns}/goal_status":
+                    verdicts.append(reader.deserialize(raw, conn.msgtype))
+        assert ticks[0] == 0, "plant time starts at 0"
+        assert all(b > a for a, b in itertools.pairwise(ticks)), "strictly increasing"
+        assert len(ticks) == sent[f"{ns}/clock"], "every tick its plant sent, and only those"
+        steps = {b - a for a, b in itertools.pairwise(ticks)}
+        assert steps == {ticks[1]}, f"one tick a control period, none foreign: {steps}"
+        assert verdicts and verdicts[0].status[0].message == "accepted"

@@ -83,3 +83,25 @@ def test_a_bad_scenario_is_refused_before_anything_starts(tmp_path):
     res = mm_arm("run", str(bad), "-o", str(tmp_path / "out"), timeout=60)
     assert res.returncode == 2 and "outside the link range" in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["100"], "is not DEG:S"),
+        (["100:x"], "is not DEG:S"),
+        (["nan:2"], "finite"),
+        (["100:2", "--ns", "9bad"], "not a ROS namespace"),
+        (["100:2", "--timeout", "0"], "must be > 0"),
+    ],
+)
+def test_goal_with_bad_arguments_exits_2_naming_them(args, says):
+    res = mm_arm("goal", *args, timeout=60)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert says in res.stderr, res.stderr
+
+
+def test_goal_with_no_planner_says_so_and_exits_1(tmp_path):
+    res = mm_arm("goal", "100:2", "--ns", f"nobody_{os.getpid()}", "--timeout", "2", timeout=60)
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert "mm_planner did not answer in 2 s" in res.stderr, res.stderr

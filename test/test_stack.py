@@ -159,3 +159,33 @@ def test_in_real_time_the_stack_records_every_sample_it_publishes_in_order(names
             log_times = [t for _, t, _ in reader.messages(connections=conns)]
             assert len(log_times) == counts[name] > 1500, name  # none lost
             assert all(b >= a for a, b in itertools.pairwise(log_times)), name
+
+
+def test_a_namespaced_lockstep_stack_publishes_its_clock_in_its_namespace(namespace):
+    """``-r __ns:=NS`` remaps ``/clock`` to ``NS/clock`` too: two namespaced stacks do not
+    share one clock (the nodes on sim time would follow both plants)."""
+    proc = stack(namespace, ros=("-p", "duration:=0.3"))
+    try:
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err[-3000:]
+    counts = published(err)
+    ns = namespace.rstrip("/")
+    # (samples 0 .. 300 of a 0.3 s run at 1 ms, each with its tick)
+    assert counts.get(f"{ns}/clock") == counts[f"{ns}/{topics.GROUND_TRUTH}"] == 301, counts
+    assert topics.CLOCK not in counts, counts
+
+
+def test_the_clock_remap_follows_the_namespace_unless_the_user_remaps_it():
+    from mm_control.runs.stack import with_namespaced_clock
+
+    ns = ["--ros-args", "-r", "__ns:=/j1", "-p", "mode:=lockstep"]
+    assert with_namespaced_clock(ns) == [*ns, "--ros-args", "-r", "/clock:=/j1/clock"]
+    own = ["--ros-args", "-r", "__ns:=/j1", "-r", "/clock:=/elsewhere"]
+    assert with_namespaced_clock(own) == own
+    assert with_namespaced_clock(["--ros-args", "-p", "x:=1"]) == ["--ros-args", "-p", "x:=1"]
+    with pytest.raises(ValueError, match="not a ROS namespace"):
+        with_namespaced_clock(["--ros-args", "-r", "__ns:=/9bad"])

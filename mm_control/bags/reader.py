@@ -231,8 +231,11 @@ def _clock_ns(m: Any) -> int:
     return int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
 
 
-def _relative(topic: str, ns: str) -> str | None:
-    if topic == topics.CLOCK:
+def _relative(topic: str, ns: str, names: Sequence[str] = ()) -> str | None:
+    """A bag's topic as the run's relative name (None: another run's). The clock is
+    ``NS/clock`` where the run had its own (``mm_arm up --ns``), else ``/clock``."""
+    own_clock = ns + topics.CLOCK
+    if topic == own_clock or (topic == topics.CLOCK and own_clock not in names):
         return topics.CLOCK
     prefix = ns + "/"
     return topic[len(prefix) :] if topic.startswith(prefix) else None
@@ -306,8 +309,9 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
         ns = _find_namespace([c.topic for c in reader.connections], namespace)
         wanted = {}
         msgtypes: dict[str, str] = {}
+        names = [c.topic for c in reader.connections]
         for c in reader.connections:
-            rel = _relative(c.topic, ns)
+            rel = _relative(c.topic, ns, names)
             if rel is not None:
                 wanted[c.id] = rel
                 msgtypes[rel] = c.msgtype

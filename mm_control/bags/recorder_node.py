@@ -4,7 +4,8 @@
     mm_recorder --ros-args -p use_sim_time:=true -p topic_regex:='.*feedback|/clock'
 
 What is recorded. By default every topic of the graph (``mm_msgs_py.topics.TOPIC_TYPES``:
-relative names, resolved in the node's namespace, ``/clock`` absolute). ``topics`` (string
+relative names, resolved in the node's namespace, ``/clock`` absolute, or where the node
+remaps it, e.g. ``-r /clock:=/joint4/clock``, under that name). ``topics`` (string
 array; relative or absolute names) and/or ``topic_regex`` (``re.search`` on the resolved name,
 matched against the graph's topics and against every topic discovered at run time) replace
 that default; given both, the union is recorded. A topic outside the contract is subscribed
@@ -200,6 +201,8 @@ class RecorderNode(Node):
         # Log time: the DDS reception time, or with use_sim_time the time of the last /clock
         # received before the message (what the node's clock said when it arrived).
         self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        # (``/clock`` as this node hears it: remapped into a namespace by ``mm_arm up --ns``)
+        self._clock_topic = self.resolve_topic_name(topics.CLOCK)
         shares_lockstep = active_bus() is not None and self._use_sim_time
         own = writer == "own_process" or (writer == "auto" and shares_lockstep)
         self.writer = "own_process" if own else "this_process"
@@ -208,6 +211,7 @@ class RecorderNode(Node):
             use_sim_time=self._use_sim_time,
             chunk_bytes=chunk_bytes,
             chunk_period=chunk_period,
+            clock_topic=self._clock_topic,
         )
         self.received: dict[str, int] = {}
         self._types: dict[str, str] = {}
@@ -225,9 +229,12 @@ class RecorderNode(Node):
             if self._wanted(resolved):
                 self._subscribe(resolved, self._graph[resolved][1])
         self._clock_sub = None
-        if self._use_sim_time and topics.CLOCK not in self._recorded_subs:
+        if self._use_sim_time and self._clock_topic not in self._recorded_subs:
             self._clock_sub = self._create_polled_subscription(
-                ClockMsg, topics.CLOCK, self._subscription_qos(topics.CLOCK), record=False
+                ClockMsg,
+                self._clock_topic,
+                self._subscription_qos(self._clock_topic),
+                record=False,
             )
         if self._use_sim_time:
             # The node's clock follows the /clock messages poll() takes: rclpy's own /clock
@@ -429,7 +436,7 @@ class RecorderNode(Node):
             batch.sort(key=_by_reception)
         # (else the order they came in: the order of reception, a bus's delivery order)
         if self._use_sim_time:
-            sim_ns = last_clock_ns(batch, self._sim_ns)
+            sim_ns = last_clock_ns(batch, self._sim_ns, self._clock_topic)
             if sim_ns != self._sim_ns:
                 self._sim_ns = sim_ns
                 self.get_clock().set_ros_time_override(Time(nanoseconds=sim_ns))

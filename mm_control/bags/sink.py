@@ -58,10 +58,11 @@ def make_non_decreasing(batch: list[Received], last: dict[str | None, int]) -> N
             last[topic] = received_ns
 
 
-def last_clock_ns(batch: Sequence[Received], default: int) -> int:
-    """The time [ns] of the last ``/clock`` in ``batch`` (``default`` if it holds none)."""
+def last_clock_ns(batch: Sequence[Received], default: int, clock_topic: str = topics.CLOCK) -> int:
+    """The time [ns] of the last clock message (on ``clock_topic``, or heard for the clock
+    only) in ``batch`` (``default`` if it holds none)."""
     for _, topic, data in reversed(batch):
-        if topic is None or topic == topics.CLOCK:
+        if topic is None or topic == clock_topic:
             return clock_ns(data, default)
     return default
 
@@ -79,7 +80,11 @@ class BagSink:
         use_sim_time: bool,
         chunk_bytes: int = DEFAULT_CHUNK_BYTES,
         chunk_period: float = DEFAULT_CHUNK_PERIOD,
+        clock_topic: str = topics.CLOCK,
     ) -> None:
+        """``clock_topic``: the resolved name the clock is recorded under (``/NS/clock`` for a
+        namespaced graph whose ``/clock`` is remapped, ``bringup.clock_remap``)."""
+        self.clock_topic = clock_topic
         self.bag = BagWriter(path, chunk_bytes=chunk_bytes, chunk_period=chunk_period)
         self.mcap_path = self.bag.mcap_path
         self.use_sim_time = bool(use_sim_time)
@@ -109,7 +114,7 @@ class BagSink:
         if not batch:
             return 0
         if self.use_sim_time:
-            sim_ns, clock = self._sim_ns, topics.CLOCK
+            sim_ns, clock = self._sim_ns, self.clock_topic
             stamped: list[Stamped] = []
             append = stamped.append
             for _, topic, data in batch:

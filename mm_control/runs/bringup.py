@@ -7,7 +7,9 @@ Starts ``mm_plant`` (config/plant.yaml), ``mm_planner``, ``mm_tracking_controlle
 ``mm_balancing_controller`` (config/controllers.yaml) and, with ``--record OUT``,
 ``mm_recorder`` (bag directory OUT, which must not exist), each as ``python -m <module>
 --ros-args ...`` in its own session (a terminal's Ctrl-C reaches only this process, which
-stops them in order; each gets SIGTERM should this process die). The shipped files come from
+stops them in order; each gets SIGTERM should this process die). With ``--ns NAME`` every node
+is in /NAME and ``/clock`` is remapped to ``/NAME/clock`` (``clock_remap``): each namespaced
+graph keeps its own clock. The shipped files come from
 ``scenario_file.config_dir()``; every ``--params-file`` is passed to every node after them
 (later values win). The plant waits for all its feedback subscribers (planner, controllers,
 recorder: ``min_feedback_subscribers``) before sample 0, so none misses the start.
@@ -113,6 +115,14 @@ def normalize_namespace(name: str | None) -> str:
     return ns
 
 
+def clock_remap(namespace: str) -> list[str]:
+    """``-r /clock:=NS/clock`` for a node in ``namespace`` ('' : none): ``/clock`` is absolute,
+    so two namespaced lockstep graphs would otherwise both publish, and both hear, one
+    ``/clock``. With it the plant publishes its time on NS/clock and every node of the graph
+    (sim time, the recorder) follows that one."""
+    return ["-r", f"{topics.CLOCK}:={namespace}{topics.CLOCK}"] if namespace else []
+
+
 def node_args(
     node: str,
     namespace: str = "",
@@ -125,7 +135,7 @@ def node_args(
     files, then what ``--realtime`` (and ``extra``, e.g. a control period) sets."""
     args = ["--ros-args"]
     if namespace:
-        args += ["-r", f"__ns:={namespace}"]
+        args += ["-r", f"__ns:={namespace}", *clock_remap(namespace)]
     if node in SHIPPED:
         args += ["--params-file", str(config_dir() / SHIPPED[node])]
     defaults: dict[str, Any] = {}

@@ -11,7 +11,9 @@ alone, composed in one process the way a ROS 2 component container composes node
 ``--ros-args`` apply to the process (a params file's ``mm_plant:`` section goes to the plant,
 ``/**:`` to every node; ``-p name:=value`` goes to every node, and the nodes that declare
 ``name`` take it -- ``mode`` and ``duration`` only the plant, ``control_period`` the plant and
-both controllers; ``-r __ns:=/joint4`` puts all in a namespace). An override no node of the
+both controllers; ``-r __ns:=/joint4`` puts all in a namespace, and remaps ``/clock`` to
+``/joint4/clock`` unless the arguments remap ``/clock`` themselves: each namespaced stack keeps
+its own clock). An override no node of the
 stack declares is warned about once, by each node. One rclpy EventsExecutor spins them all
 (the recorder too: its per-sample topics come by the bus, ``ProcessSpinner``), so a 1 kHz
 tick costs no inter-process wake-ups: in real time the commands of sample k reach the plant
@@ -36,6 +38,7 @@ from typing import Any
 from mm_control.nodes.balancing_node import BalancingNode
 from mm_control.nodes.planner_node import PlannerNode
 from mm_control.nodes.tracking_node import TrackingNode
+from mm_control.runs import bringup
 from mm_msgs_py.node_runtime import run_nodes
 from mm_sim.node.plant_node import PlantNode
 
@@ -51,6 +54,21 @@ def stack_factories(
     # (in one process the controllers are there: the plant waits for them in real time too)
     factories += [TrackingNode, BalancingNode, lambda: PlantNode(peers_in_process=True)]
     return factories if recorder is None else [*factories, recorder]
+
+
+def with_namespaced_clock(ros_args: list[str]) -> list[str]:
+    """``ros_args`` plus ``-r /clock:=NS/clock`` when they put the process in a namespace NS
+    (``-r __ns:=NS``) and do not remap ``/clock`` already (see ``bringup.clock_remap``)."""
+    remaps = [
+        ros_args[i + 1]
+        for i, arg in enumerate(ros_args[:-1])
+        if arg in ("-r", "--remap") and "--ros-args" in ros_args[:i]
+    ]
+    namespaces = [r.split(":=", 1)[1] for r in remaps if r.startswith("__ns:=")]
+    if not namespaces or any(r.split(":=", 1)[0] in ("/clock", "clock") for r in remaps):
+        return ros_args
+    namespace = bringup.normalize_namespace(namespaces[-1])
+    return [*ros_args, "--ros-args", *bringup.clock_remap(namespace)]
 
 
 def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
@@ -75,4 +93,9 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
         output = [Parameter("output", value=args.record)]
         recorder = lambda: recorder_class(parameter_overrides=output)  # noqa: E731
     factories = stack_factories(recorder, planner=not args.no_planner)
+    try:
+        ros_args = with_namespaced_clock(ros_args)
+    except ValueError as err:
+        print(f"mm_stack: {err}", file=sys.stderr)
+        return 2
     return run_nodes(factories, ["mm_stack", *ros_args], intra_process=not args.no_intra_process)
