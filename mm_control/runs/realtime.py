@@ -5,7 +5,9 @@ controllers (the scenario's controller parameter file) and, when recording, ``mm
 each as its own process with ``--ros-args``; this process drives the scenario's events on the
 plant's clock (goals on ``goal``, payload changes as ``payload_mass`` parameter sets on the
 plant through its parameter service, resets as calls of the reset services; faults are the
-plant's ``faults`` parameter), waits for the plant to reach the scenario's duration,
+plant's ``faults`` parameter), prints the planner's verdict on each rejected goal (from
+``goal_status``: the nodes' logs are files here), waits for the plant to reach the scenario's
+duration,
 then stops every process it started with SIGINT (by PID) and waits for each to exit.
 """
 
@@ -78,6 +80,7 @@ def _wait_until_heard(node: Any, probes: dict[str, Any], check: Callable[[], Non
 
 def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path | None:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -86,6 +89,7 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
 
     from mm_control.runs.graph import ScenarioDriver
     from mm_msgs_py import topics
+    from mm_msgs_py.goal_status import GoalStatus
     from mm_msgs_py.messages import GoalPoint, feedback_stamp_from_cdr
     from mm_msgs_py.qos import qos_for
 
@@ -186,6 +190,14 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
             if not origin:
                 origin.append(feedback_stamp_from_cdr(data))
 
+        def on_status(msg: Any) -> None:
+            status = GoalStatus.from_msg(msg)
+            if status is not None and not status.accepted:
+                sys.stderr.write(f"\nmm_arm run --realtime: {status.summary()}\n")
+
+        listener.create_subscription(
+            DiagnosticArray, topics.GOAL_STATUS, on_status, qos_for(topics.GOAL_STATUS)
+        )
         feedback = listener.create_subscription(
             JointState,
             topics.MOTOR_FEEDBACK,
