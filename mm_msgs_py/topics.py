@@ -18,7 +18,9 @@
 | mm_*_controller/safety        | diagnostic_msgs/msg/DiagnosticArray | supervisor -> planner |
 
 The two state topics are each controller's ``~/state`` (name = signal names, position =
-values, stamp = the feedback sample answered).
+values, stamp = the feedback sample answered). ``/clock`` is absolute (rclpy's sim time
+subscribes to it): a namespaced graph remaps it to ``/NS/clock`` for every node
+(``mm_control.runs.bringup.clock_remap``), so two namespaced joints keep two clocks.
 """
 
 from __future__ import annotations
