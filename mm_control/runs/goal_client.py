@@ -10,18 +10,23 @@ plant time, or ``rejected`` with the reason. Exit code 0 accepted, 1 rejected or
 within ``--timeout`` (15 s), 2 bad arguments.
 
 Why the wait. A goal published before the planner's subscription has matched this
-publisher is dropped without a trace (``ros2 topic pub --once`` lost 1 goal in 14 so: it
-publishes as soon as *this* side sees one subscription, the recorder's or the planner's,
-while the planner may not have matched the publisher yet). Discovery is not symmetric, so
+publisher is dropped without a trace. ``ros2 topic pub --once`` publishes as soon as *its*
+side has matched one subscription, the recorder's or the planner's, while the planner may not
+have matched it yet: so 1 goal in 14 vanished (reproduced with a publisher that does the same,
+against a planner and a recorder: the recorder got 14, the planner 13; without the recorder
+the planner got 14 of 14). Discovery is not symmetric, so
 seeing the planner's subscription is not enough: this process asks the planner's parameter
 service (created after its goal subscription) for an answer after creating its goal publisher,
 and a participant matches another's endpoints in the order they were announced
-(``realtime._wait_until_heard``). Then it publishes, and the verdict says the goal arrived.
+(``realtime._wait_until_heard``); it does the same with every other node the graph shows on
+``goal`` (a recorder), for at most 5 s more. Then it publishes, and the verdict says the goal
+arrived.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -38,6 +43,7 @@ from mm_msgs_py.goal_status import GoalStatus
 from mm_msgs_py.messages import GoalPoint, goal_msg
 
 DEFAULT_TIMEOUT = 15.0  # s wall: discovery (~3 s on loopback) and the verdict
+OTHERS_TIMEOUT = 5.0  # s wall more for the other goal listeners (a recorder) to hear it
 EXIT_ACCEPTED, EXIT_REJECTED, EXIT_USAGE = 0, 1, 2
 
 
@@ -95,9 +101,7 @@ def send_goal(
 
     probe = (planner.services_are_ready, lambda: planner.list_parameters([], 1))
     _wait_until_heard(node, {PLANNER: probe}, check)
-    while goals.get_subscription_count() == 0:  # (this side too)
-        check()
-        rclpy.spin_once(node, timeout_sec=0.02)
+    _hear_other_listeners(node, goals, min(deadline, time.monotonic() + OTHERS_TIMEOUT))
     msg = goal_msg(list(points))
     msg.header.frame_id = goal_id
     goals.publish(msg)
@@ -109,6 +113,34 @@ def send_goal(
             )
         rclpy.spin_once(node, timeout_sec=0.05)
     return verdicts[0]
+
+
+def _hear_other_listeners(node: Any, goals: Any, until: float) -> None:
+    """The same handshake with every other node the graph shows subscribed to ``goal`` (a
+    recorder), until ``until`` (monotonic): a listener that does not answer by then (no
+    parameter service) is not waited for. Best effort: one this process has not discovered
+    yet is not asked. Measured, 14 goals each against a planner and a recorder: without it the
+    recorder got 9, with it 13 (the planner, waited for, 14 both times)."""
+    import rclpy
+    from rclpy.parameter_client import AsyncParameterClient
+
+    probes = {}
+    for info in node.get_subscriptions_info_by_topic(goals.topic_name):
+        name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+        if info.node_name != PLANNER and name not in probes:
+            client = AsyncParameterClient(node, name)
+            probes[name] = (client.services_are_ready, lambda c=client: c.list_parameters([], 1))
+
+    def check() -> None:
+        if time.monotonic() > until:
+            raise TimeoutError
+
+    with contextlib.suppress(TimeoutError):
+        _wait_until_heard(node, probes, check)
+    while time.monotonic() < until and goals.get_subscription_count() < len(
+        node.get_subscriptions_info_by_topic(goals.topic_name)
+    ):  # (this side too)
+        rclpy.spin_once(node, timeout_sec=0.02)
 
 
 def _parser() -> argparse.ArgumentParser:
