@@ -17,8 +17,8 @@ can be told apart from a loaded machine):
   ``mm_balancing_controller``, each started as ``mm_arm up`` starts it (``python -m <module>
   --ros-args`` with the shipped parameter files, ``mm_control.runs.bringup``), one goal sent
   on ``goal`` (90 deg in 1.5 s) once the planner has heard this process; x real time is the
-  plant's own figure: its ``duration reached at t=...`` over the wall time between its log
-  lines ``peers found: starting lockstep at t=0`` and ``duration reached`` (discovery and
+  plant's own figure: its ``duration reached at plant t=...`` over the wall time between its log
+  lines ``peers found: starting lockstep at plant t=0`` and ``duration reached`` (discovery and
   start-up are not in it). The plant waits for one more feedback subscriber than ``mm_arm
   up`` asks for: this process's, dropped after the first sample, so the goal's path is matched
   before sample 0. Its floor: a 3-process lockstep ping-pong (a pinger sends a JointState, two
@@ -65,9 +65,9 @@ FLOOR_NS = "/bench_floor_multi"
 GOAL_DEG, GOAL_SECONDS = 90.0, 1.5
 RESEND_PERIOD = 0.2  # s wall: the multi-process floor re-sends an unanswered ping
 START_TIMEOUT = 60.0  # s wall for the processes to find each other
-STARTED = re.compile(r"\[(\d+\.\d+)\] \[[^\]]*\]: peers found: starting lockstep at t=0")
-REACHED = re.compile(r"\[(\d+\.\d+)\] \[[^\]]*\]: duration reached at t=([0-9.]+) s")
-PLANNED = re.compile(r"plan \d+: from t=([0-9.]+) s")
+STARTED = re.compile(r"\[(\d+\.\d+)\] \[[^\]]*\]: peers found: starting lockstep at plant t=0")
+REACHED = re.compile(r"\[(\d+\.\d+)\] \[[^\]]*\]: duration reached at plant t=([0-9.]+) s")
+PLANNED = re.compile(r"plan \d+: from plant t=([0-9.]+) s")
 
 
 def verdict(ok: bool) -> str:

@@ -481,11 +481,9 @@ def main() -> int:
         f"goals sent {soak.goals_sent}, without a plan within 1 s {soak.goals_unanswered}; "
         f"resets before a goal (unprompted trips) {soak.unprompted_resets}"
     )
-    rejected = [
-        line.split("goal rejected: ", 1)[1]
-        for line in by_name["planner"].log_path.read_text(errors="replace").splitlines()
-        if "goal rejected: " in line
-    ]
+    planner_log = by_name["planner"].log_path.read_text(errors="replace")
+    # ("goal 7 rejected at plant t=12.345 s: REASON")
+    rejected = re.findall(r"goal \d+ rejected at [^:]*: (.*)", planner_log)
     reasons = Counter(re.sub(r"[-+]?\d+\.?\d*", "#", r) for r in rejected)
     print(f"goals the planner rejected: {len(rejected)}")
     for reason, n in reasons.most_common():
