@@ -78,12 +78,14 @@ class GoalStatus(NamedTuple):
 
     @classmethod
     def from_msg(cls, msg: Any) -> GoalStatus | None:
-        """The verdict a DiagnosticArray of ``goal_status`` carries (None if it holds none)."""
+        """The verdict a DiagnosticArray of ``goal_status`` carries (None if it holds none):
+        an rclpy message, or one rosbags read from a bag."""
         for status in msg.status:
             if status.name != STATUS_NAME:
                 continue
             v = {kv.key: kv.value for kv in status.values}
-            accepted = status.level == bytes([OK_LEVEL])
+            level = status.level  # (bytes in rclpy, an int from rosbags)
+            accepted = (level[0] if isinstance(level, (bytes, bytearray)) else level) == OK_LEVEL
             return cls(
                 sequence=int(v.get("goal", 0)),
                 goal_stamp_ns=int(v.get("goal_stamp_ns", 0)),

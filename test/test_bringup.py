@@ -158,6 +158,7 @@ def test_two_namespaced_lockstep_joints_each_keep_their_own_clock(tmp_path):
     was, and a bag held both plants' times, jumping back and forth)."""
     from rosbags.highlevel import AnyReader
 
+    from mm_msgs_py.goal_status import GoalStatus
     from mm_msgs_py.node_runtime import published_counts_in
 
     tag = f"{os.getpid()}"
@@ -219,4 +220,6 @@ def test_two_namespaced_lockstep_joints_each_keep_their_own_clock(tmp_path):
         assert 0 <= ticks[0] <= 100 * period and ticks[0] % period == 0, ticks[0]
         assert ticks[-1] == (sent[f"{ns}/clock"] - 1) * period, (ticks[-1], sent)
         assert len(ticks) == sent[f"{ns}/clock"] - ticks[0] // period
-        assert verdicts and verdicts[0].status[0].message == "accepted"
+        ok = GoalStatus.from_msg(verdicts[0])  # (as rosbags reads it from the bag)
+        assert ok is not None and ok.accepted and ok.goal_id.startswith("mm_arm goal"), ok
+        assert ok.sequence == 1 and ok.plan_end - ok.plan_start == pytest.approx(2.0, abs=1e-6)
