@@ -409,7 +409,10 @@ class JointPlant:
                 stalls[motor] = limiter.stalled_period(
                     motor, i0, commands[motor], limits[motor], trips[motor]
                 )
-        x, books = limiter.resolved_period(x0, commands, limits, trips, free)
+        # (the seized motor's input: its stall's mean voltage, so the integrator's view of it
+        # inside the period stays near the limited one; its end state is replaced below)
+        inputs = tuple(stalls[m].applied if m in stalls else commands[m] for m in (0, 1))
+        x, books = limiter.resolved_period(x0, inputs, limits, trips, free)
         for motor, book in stalls.items():
             books[motor] = book
         return self._hold_locked(x, books), books
