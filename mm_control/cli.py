@@ -27,6 +27,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from mm_control.runs.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
 
@@ -43,8 +44,11 @@ def _progress(spec: ScenarioSpec, t: float, wall: float, done: bool = False) -> 
     sys.stderr.flush()
 
 
-def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str) -> Path | None:
-    """Run one scenario in-process; return the bag directory (None without recording)."""
+def run_lockstep(
+    spec: ScenarioSpec, out_dir: Path, record: bool, executor: str, viz: bool = True
+) -> Path | None:
+    """Run one scenario in-process; return the bag directory (None without recording).
+    ``viz``: with the recorder, ``mm_viz`` too (the 3-D scene in the bag)."""
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -55,6 +59,8 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     bag = out_dir / "bag" if record else None
     try:
         extra = []
+        if bag is not None and viz:
+            extra.append(viz_factory(spec))
         if bag is not None:
             from mm_control.bags.recorder_node import RecorderNode
 
@@ -89,6 +95,18 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     finally:
         rclpy.try_shutdown()
     return bag
+
+
+def viz_factory(spec: ScenarioSpec) -> Any:
+    """What builds ``mm_viz`` for a lockstep run: drawing the scenario's plant, sim time."""
+    from rclpy.parameter import Parameter
+
+    from mm_control.runs.scenario_run import plant_model, plant_values
+    from mm_sim.node.viz_node import VizNode
+
+    params, _ = plant_model(plant_values(spec.scenario, spec.seed, spec.plant_overrides))
+    sim_time = [Parameter("use_sim_time", value=True)]
+    return lambda: VizNode(params, parameter_overrides=sim_time)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -141,7 +159,7 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
             print(f"mm_arm run: {out_dir / 'bag'} exists; choose another -o", file=sys.stderr)
             return 2
         out_dir.mkdir(parents=True, exist_ok=True)
-        bag = run_lockstep(spec, out_dir, record=not args.no_record, executor=args.executor)
+        bag = run_lockstep(spec, out_dir, not args.no_record, args.executor, viz=not args.no_viz)
     if bag is None:
         return 0
     from mm_control import analysis
@@ -274,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
+    run.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) in the bag")
+    run.add_argument("--animate", action="store_true", help="also write plots/animation.gif")
     for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)

@@ -10,6 +10,8 @@
 | plant/diagnostics     | reliable    | volatile        | 10    |                             |
 | goal                  | reliable    | volatile        | 10    |                             |
 | trajectory            | reliable    | transient local | 1     | latched for late joiners    |
+| viz/scene, joint_states | reliable  | volatile        | 10    | 30 Hz plant time            |
+| robot_description     | reliable    | transient local | 1     | latched, as RViz reads it   |
 
 A plain default-QoS (reliable, volatile, keep last 10) publisher or subscriber matches every
 topic but ``trajectory``, where a subscriber needs transient local to get the latched plan.
@@ -57,6 +59,9 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     topics.BALANCING_STATE: STREAM_QOS,
     topics.TRACKING_SAFETY: LATCHED_QOS,
     topics.BALANCING_SAFETY: LATCHED_QOS,
+    topics.SCENE: EVENT_QOS,
+    topics.JOINT_STATES: EVENT_QOS,
+    topics.ROBOT_DESCRIPTION: LATCHED_QOS,
 }
 
 

@@ -15,6 +15,9 @@
 | mm_tracking_controller/state  | sensor_msgs/msg/JointState     | tracking -> analysis    |
 | mm_balancing_controller/state | sensor_msgs/msg/JointState     | balancing -> analysis   |
 | mm_*_controller/safety        | diagnostic_msgs/msg/DiagnosticArray | supervisor -> planner |
+| viz/scene                     | visualization_msgs/msg/MarkerArray | mm_viz -> viewers    |
+| joint_states                  | sensor_msgs/msg/JointState     | mm_viz -> viewers (URDF) |
+| robot_description             | std_msgs/msg/String (latched)  | mm_viz -> viewers        |
 
 The two state topics are each controller's ``~/state`` (name = signal names, position =
 values, stamp = the feedback sample answered).
@@ -41,6 +44,11 @@ BALANCING_STATE = "mm_balancing_controller/state"
 # Their supervisors' verdicts ("~/safety": a trip or a reset, latched).
 TRACKING_SAFETY = "mm_tracking_controller/safety"
 BALANCING_SAFETY = "mm_balancing_controller/safety"
+# The 3-D scene (mm_viz, from the ground truth, decimated): markers, the URDF's joints (names
+# LINK_JOINT and NUT_JOINT, as robot_state_publisher reads them) and the URDF itself (latched).
+SCENE = "viz/scene"
+JOINT_STATES = "joint_states"
+ROBOT_DESCRIPTION = "robot_description"
 
 # Services (std_srvs/Trigger): the plant's "~/reset_amplifier" and each controller's
 # "~/reset_supervisor", resolved under the node names; RESETS: what a scenario's reset calls.
@@ -85,6 +93,9 @@ TOPIC_TYPES: dict[str, str] = {
     BALANCING_STATE: "sensor_msgs/msg/JointState",
     TRACKING_SAFETY: "diagnostic_msgs/msg/DiagnosticArray",
     BALANCING_SAFETY: "diagnostic_msgs/msg/DiagnosticArray",
+    SCENE: "visualization_msgs/msg/MarkerArray",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    ROBOT_DESCRIPTION: "std_msgs/msg/String",
 }
 
 # The per-sample topics (one message a control period, sent as CDR bytes): between the nodes
@@ -98,6 +109,9 @@ SAMPLE_TOPICS: tuple[str, ...] = (
     MASS_ESTIMATE,
     TRACKING_STATE,
     BALANCING_STATE,
+    # (not one a period, but CDR bytes: in one process the recorder taps them off the bus)
+    SCENE,
+    JOINT_STATES,
 )
 
 

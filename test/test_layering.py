@@ -23,6 +23,7 @@ PACKAGES = ("mm_msgs_py", "mm_sim", "mm_control")
 ROOMS: dict[str, int] = {
     "mm_msgs_py": 0,  # contract
     "mm_sim.model": 1,  # model
+    "mm_sim.viz": 1,  # the 3-D scene's geometry and URDF (beside the model)
     "mm_control.laws": 2,  # laws
     "mm_sim.node": 3,  # nodes
     "mm_control.nodes": 3,
@@ -38,6 +39,7 @@ ROOMS: dict[str, int] = {
 }
 ROS_FREE = (
     "mm_sim.model",
+    "mm_sim.viz",
     "mm_control.laws",
     "mm_control.analysis",
     "mm_control.design",
@@ -47,6 +49,7 @@ ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajec
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
 ROS_FREE_MODULES = (
     "mm_msgs_py.topics",
+    "mm_msgs_py.marker_cdr",
     "mm_msgs_py.units",
     "mm_msgs_py.validation",
     "mm_msgs_py.metrics",
