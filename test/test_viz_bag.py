@@ -1,0 +1,153 @@
+"""The 3-D scene in a recorded run: ``mm_viz``'s markers and joint states are the ground truth.
+
+``mm_msgs_py.marker_cdr`` writes the bytes rclpy would (its messages decode to the same
+fields); a lockstep run recorded as ``mm_arm run`` records it holds a MarkerArray, joint states
+and the URDF, every channel ROS 2 CDR with a ros2msg schema, and at every scene stamp the
+link's pose is the ground-truth angle (1e-6 rad) and the nut's position the ground-truth nut.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("visualization_msgs")
+
+from geometry_msgs.msg import Point
+from mcap.reader import make_reader
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.highlevel import AnyReader
+from visualization_msgs.msg import Marker, MarkerArray
+
+from mm_msgs_py.marker_cdr import marker_array_cdr
+from mm_sim.model.params import PlantParams
+from mm_sim.viz.scene import (
+    FRAME,
+    JointGeometry,
+    JointScene,
+    SceneState,
+    angle_of_orientation,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rclpy_marker_array(stamp_ns: int, shapes) -> MarkerArray:
+    out = MarkerArray()
+    for s in shapes:
+        m = Marker(ns=s.ns, id=s.id, type=s.kind, text=s.text)
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        m.header.frame_id = FRAME
+        p, q = m.pose.position, m.pose.orientation
+        p.x, p.y, p.z = s.position
+        q.x, q.y, q.z, q.w = s.orientation
+        m.scale.x, m.scale.y, m.scale.z = s.scale
+        m.color.r, m.color.g, m.color.b, m.color.a = s.color
+        m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
+        out.markers.append(m)
+    return out
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        SceneState(1_500_000_000, 1.2, 0.18, 30.0, 2.0, 1.21, 1.9, False),
+        SceneState(7, 0.3, 0.05, -3.0, 0.35, math.nan, math.nan, True),  # no ghost, odd text
+        SceneState(123_456_789_012, 2.9, 0.25, 300.0, 1.0, 2.9, 1.234, False),
+    ],
+)
+def test_the_marker_array_bytes_are_what_rclpy_makes_of_the_same_markers(state):
+    shapes = JointScene(JointGeometry.from_params(PlantParams())).shapes(state)
+    ours = marker_array_cdr(state.stamp_ns, FRAME, shapes)
+    expected = rclpy_marker_array(state.stamp_ns, shapes)
+    # (rclpy leaves its padding bytes unset: the layout is compared by length and fields)
+    assert len(ours) == len(serialize_message(expected))
+    # (float32 colours: compared as rclpy reads its own bytes back)
+    assert deserialize_message(ours, MarkerArray) == deserialize_message(
+        serialize_message(expected), MarkerArray
+    )
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory) -> Path:
+    """``mm_arm run`` of the 5 deg step (to 2.2 s: the step at 1.5 s seen to its end)."""
+    out = tmp_path_factory.mktemp("viz_run")
+    text = (ROOT / "config" / "scenarios" / "step_5deg.yaml").read_text()
+    text = text.replace("duration: 3.5", "duration: 2.2").replace(
+        "controller_config: controllers.yaml",
+        f"controller_config: {ROOT / 'config' / 'controllers.yaml'}",
+    )
+    scenario = out / "step.yaml"
+    scenario.write_text(text)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "mm_control.cli", "run", str(scenario), "-o", str(out / "r")]
+    proc = subprocess.run(
+        [*cmd, "--no-plots"], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out / "r" / "bag"
+
+
+def read_topics(bag: Path, names: set[str]) -> dict[str, list]:
+    out: dict[str, list] = {n: [] for n in names}
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic in names]
+        for conn, log_ns, raw in reader.messages(connections=conns):
+            out[conn.topic].append((log_ns, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def stamp(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def test_the_scene_in_the_bag_is_the_ground_truth_at_the_same_stamps(recorded_run):
+    got = read_topics(
+        recorded_run,
+        {"/viz/scene", "/joint_states", "/robot_description", "/plant/ground_truth"},
+    )
+    truth = {stamp(m): m for _, m in got["/plant/ground_truth"]}
+    scenes = [m for _, m in got["/viz/scene"]]
+    # 30 instants a second of plant time over 2.2 s (the first at 0)
+    assert 64 <= len(scenes) <= 67, len(scenes)
+    moved = 0.0
+    for array in scenes:
+        markers = {m.ns: m for m in array.markers}
+        t = stamp(markers["link"])
+        assert all(stamp(m) == t for m in array.markers)
+        gt = truth[t]
+        phi, a = gt.position[gt.name.index("link")], gt.position[gt.name.index("nut")]
+        q = markers["link"].pose.orientation
+        assert abs(angle_of_orientation((q.x, q.y, q.z, q.w)) - phi) < 1e-6
+        assert abs(markers["nut"].pose.position.z - a) < 1e-9
+        assert markers["link"].header.frame_id == FRAME
+        moved = max(moved, abs(phi - math.radians(30.0)))
+    assert moved > math.radians(4.0)  # the 5 deg step is in it: the angle followed the graph
+    joints = [m for _, m in got["/joint_states"]]
+    assert len(joints) == len(scenes)
+    for js in joints:
+        gt = truth[stamp(js)]
+        assert list(js.name) == ["link", "nut"]
+        assert js.position[0] == gt.position[0] and js.position[1] == gt.position[1]
+    (description,) = [m for _, m in got["/robot_description"]]
+    assert '<joint name="link" type="revolute">' in description.data
+
+
+def test_every_channel_of_the_bag_is_ros2_cdr_with_a_ros2msg_schema(recorded_run):
+    (mcap_file,) = recorded_run.glob("*.mcap")
+    with mcap_file.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    names = {c.topic for c in summary.channels.values()}
+    assert {"/viz/scene", "/joint_states", "/robot_description"} <= names
+    for channel in summary.channels.values():
+        schema = summary.schemas[channel.schema_id]
+        assert channel.message_encoding == "cdr", channel.topic
+        assert schema.encoding == "ros2msg", channel.topic
+    scene = next(c for c in summary.channels.values() if c.topic == "/viz/scene")
+    assert summary.schemas[scene.schema_id].name == "visualization_msgs/msg/MarkerArray"
