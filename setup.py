@@ -49,7 +49,7 @@ setup(
         # `mm_arm sweep --backend ray`: the cases as Ray tasks, locally or on a cluster
         "ray": ["ray>=2.9"],
         # `mm_arm view`: the scene live or from a bag over the Foxglove WebSocket protocol
-        "viz": ["foxglove-sdk>=0.30"],
+        "viz": ["foxglove-sdk>=0.30", "websockets>=12"],  # (websockets: the test's client)
     },
     zip_safe=True,
     maintainer="mm_arm developers",

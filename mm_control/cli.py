@@ -7,6 +7,7 @@
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
     mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
+    mm_arm urdf | animate BAG | view BAG|--live     (mm_control.viewer.command: seeing the arm)
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -173,6 +174,10 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
 
         plots = make_plots(run, out_dir / "plots")
         print(f"plots: {len(plots)} PNG files in {out_dir / 'plots'}")
+    if args.animate:
+        from mm_control.analysis.animation import animate
+
+        print(f"animation: {animate(run, out_dir / 'plots' / 'animation.gif')}")
     print(f"bag: {bag}")
     return 0
 
@@ -279,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_linear(argv[1:])
     if argv and argv[0] == "sweep":
         return cmd_sweep(argv[1:])
+    if argv and argv[0] in ("urdf", "animate", "view"):
+        from mm_control.viewer import command
+
+        mains = {"urdf": command.urdf_main, "animate": command.animate_main}
+        return mains.get(argv[0], command.view_main)(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
@@ -294,7 +304,17 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--executor", default="events", choices=("events", "single"))
     run.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) in the bag")
     run.add_argument("--animate", action="store_true", help="also write plots/animation.gif")
-    for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
+    for name in (
+        "analyze",
+        "compare",
+        "repair",
+        "up",
+        "linear",
+        "sweep",
+        "urdf",
+        "animate",
+        "view",
+    ):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)
     return cmd_run(args)

@@ -32,6 +32,7 @@ ROOMS: dict[str, int] = {
     "mm_control.bags": 6,  # bags
     "mm_control.analysis": 7,  # analysis
     "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
+    "mm_control.viewer": 8,  # seeing the arm: mm_arm urdf / animate / view
     "mm_control.cli": 9,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,

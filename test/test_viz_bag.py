@@ -9,12 +9,10 @@ link's pose is the ground-truth angle (1e-6 rad) and the nut's position the grou
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from viz_helpers import record_step_run
 
 pytest.importorskip("visualization_msgs")
 
@@ -33,8 +31,6 @@ from mm_sim.viz.scene import (
     SceneState,
     angle_of_orientation,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def rclpy_marker_array(stamp_ns: int, shapes) -> MarkerArray:
@@ -76,21 +72,7 @@ def test_the_marker_array_bytes_are_what_rclpy_makes_of_the_same_markers(state):
 @pytest.fixture(scope="module")
 def recorded_run(tmp_path_factory) -> Path:
     """``mm_arm run`` of the 5 deg step (to 2.2 s: the step at 1.5 s seen to its end)."""
-    out = tmp_path_factory.mktemp("viz_run")
-    text = (ROOT / "config" / "scenarios" / "step_5deg.yaml").read_text()
-    text = text.replace("duration: 3.5", "duration: 2.2").replace(
-        "controller_config: controllers.yaml",
-        f"controller_config: {ROOT / 'config' / 'controllers.yaml'}",
-    )
-    scenario = out / "step.yaml"
-    scenario.write_text(text)
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, "-m", "mm_control.cli", "run", str(scenario), "-o", str(out / "r")]
-    proc = subprocess.run(
-        [*cmd, "--no-plots"], capture_output=True, text=True, env=env, timeout=300
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out / "r" / "bag"
+    return record_step_run(tmp_path_factory.mktemp("viz_run"))
 
 
 def read_topics(bag: Path, names: set[str]) -> dict[str, list]:

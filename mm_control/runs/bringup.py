@@ -1,11 +1,12 @@
 """``mm_arm up``: the whole graph as separate processes, running until Ctrl-C.
 
-    mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
+    mm_arm up [--realtime] [--ns NAME] [--record OUT [--no-viz]] [--params-file FILE ...]
               [--log-dir DIR] [--timeout S]
 
 Starts ``mm_plant`` (config/plant.yaml), ``mm_planner``, ``mm_tracking_controller`` and
 ``mm_balancing_controller`` (config/controllers.yaml) and, with ``--record OUT``,
-``mm_recorder`` (bag directory OUT, which must not exist), each as ``python -m <module>
+``mm_recorder`` (bag directory OUT, which must not exist) with ``mm_viz`` (the 3-D scene in
+the bag; ``--no-viz``: without), each as ``python -m <module>
 --ros-args ...`` in its own session (a terminal's Ctrl-C reaches only this process, which
 stops them in order; each gets SIGTERM should this process die). The shipped files come from
 ``scenario_file.config_dir()``; every ``--params-file`` is passed to every node after them
@@ -57,17 +58,19 @@ from mm_msgs_py import topics
 PLANT, PLANNER = "mm_plant", "mm_planner"
 TRACKING, BALANCING = "mm_tracking_controller", "mm_balancing_controller"
 RECORDER = "mm_recorder"
+VIZ = "mm_viz"  # the 3-D scene, started with the recorder (``--no-viz``: not)
 MODULES = {  # node name -> module (the console script of the same name runs its main)
     PLANT: "mm_sim.node.plant_node",
     PLANNER: "mm_control.nodes.planner_node",
     TRACKING: "mm_control.nodes.tracking_node",
     BALANCING: "mm_control.nodes.balancing_node",
     RECORDER: "mm_control.bags.recorder_node",
+    VIZ: "mm_sim.node.viz_node",
 }
 SHIPPED = {PLANT: "plant.yaml", TRACKING: "controllers.yaml", BALANCING: "controllers.yaml"}
 # stop stages: the plant, then its peers, the recorder last; a process not named here
 # (one holding several nodes) goes with the first
-STOP_STAGES = ((PLANT,), (PLANNER, TRACKING, BALANCING), (RECORDER,))
+STOP_STAGES = ((PLANT,), (PLANNER, TRACKING, BALANCING, VIZ), (RECORDER,))
 STOP_TIMEOUT = {RECORDER: 30.0}  # s after SIGINT before SIGKILL (the recorder closes its bag)
 DEFAULT_STOP_TIMEOUT = 10.0
 STARTUP_TIMEOUT = 30.0  # s
@@ -304,6 +307,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--realtime", action="store_true", help="plant on the wall clock")
     ap.add_argument("--ns", metavar="NAME", help="namespace of every node (e.g. joint4)")
     ap.add_argument("--record", metavar="OUT", type=Path, help="record a bag to OUT (new)")
+    ap.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) when recording")
     ap.add_argument(
         "--params-file",
         metavar="FILE",
@@ -335,6 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     names = [PLANT, PLANNER, TRACKING, BALANCING] + ([RECORDER] if args.record else [])
+    names += [VIZ] if args.record and not args.no_viz else []
     log_dir = (args.log_dir or default_log_dir()).resolve()
     log_dir.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

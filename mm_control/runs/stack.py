@@ -1,11 +1,12 @@
 """``mm_stack``: the joint's whole stack as separate nodes in one process, on one executor.
 
-    mm_stack [--record DIR] [--no-planner] [--no-intra-process] [--ros-args ...]
+    mm_stack [--record DIR [--no-viz]] [--no-planner] [--no-intra-process] [--ros-args ...]
     ros2 run mm_arm mm_stack --ros-args --params-file config/plant.yaml \
         --params-file config/controllers.yaml -p mode:=realtime
 
 ``mm_plant``, ``mm_planner``, ``mm_tracking_controller``, ``mm_balancing_controller`` and,
-with ``--record DIR``, ``mm_recorder`` (writing DIR) are the same Node classes the standalone
+with ``--record DIR``, ``mm_recorder`` (writing DIR) and ``mm_viz`` (``--no-viz``: not) are the
+same Node classes the standalone
 executables run, with their own names, parameters, topics and services, exactly as when run
 alone, composed in one process the way a ROS 2 component container composes nodes: the
 ``--ros-args`` apply to the process (a params file's ``mm_plant:`` section goes to the plant,
@@ -41,7 +42,7 @@ from mm_sim.node.plant_node import PlantNode
 
 
 def stack_factories(
-    recorder: Callable[[], Any] | None = None, planner: bool = True
+    recorder: Callable[[], Any] | None = None, planner: bool = True, viz: bool = False
 ) -> list[Callable[[], Any]]:
     """What builds each node of the stack: the listeners, the plant, then the recorder. None
     misses the first sample: the plant starts from its timer, once the process spins. The
@@ -50,6 +51,10 @@ def stack_factories(
     factories: list[Callable[[], Any]] = [PlannerNode] if planner else []
     # (in one process the controllers are there: the plant waits for them in real time too)
     factories += [TrackingNode, BalancingNode, lambda: PlantNode(peers_in_process=True)]
+    if viz:  # (mm_viz: the 3-D scene, before the recorder so its topics are there)
+        from mm_sim.node.viz_node import VizNode
+
+        factories.append(VizNode)
     return factories if recorder is None else [*factories, recorder]
 
 
@@ -62,6 +67,7 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
     ap = argparse.ArgumentParser(prog="mm_stack", description=__doc__.splitlines()[0])
     ap.add_argument("--record", metavar="DIR", help="also run mm_recorder, writing the bag DIR")
     ap.add_argument("--no-planner", action="store_true", help="leave mm_planner out")
+    ap.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) when recording")
     ap.add_argument(
         "--no-intra-process",
         action="store_true",
@@ -74,5 +80,7 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
 
         output = [Parameter("output", value=args.record)]
         recorder = lambda: recorder_class(parameter_overrides=output)  # noqa: E731
-    factories = stack_factories(recorder, planner=not args.no_planner)
+    factories = stack_factories(
+        recorder, planner=not args.no_planner, viz=recorder is not None and not args.no_viz
+    )
     return run_nodes(factories, ["mm_stack", *ros_args], intra_process=not args.no_intra_process)
