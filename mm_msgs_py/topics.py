@@ -109,9 +109,11 @@ SAMPLE_TOPICS: tuple[str, ...] = (
     MASS_ESTIMATE,
     TRACKING_STATE,
     BALANCING_STATE,
-    # (not one a period, but CDR bytes: in one process the recorder taps them off the bus)
+    # (not one a period, but CDR bytes: in one process the recorder taps them off the bus, so
+    # a lockstep run records them at the same log times in every run)
     SCENE,
     JOINT_STATES,
+    ROBOT_DESCRIPTION,
 )
 
 

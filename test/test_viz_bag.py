@@ -133,3 +133,14 @@ def test_every_channel_of_the_bag_is_ros2_cdr_with_a_ros2msg_schema(recorded_run
         assert schema.encoding == "ros2msg", channel.topic
     scene = next(c for c in summary.channels.values() if c.topic == "/viz/scene")
     assert summary.schemas[scene.schema_id].name == "visualization_msgs/msg/MarkerArray"
+
+
+def test_the_robot_description_bytes_are_what_rclpy_makes():
+    from std_msgs.msg import String
+
+    from mm_sim.node.viz_node import string_cdr
+    from mm_sim.viz.urdf import joint_urdf
+
+    text = joint_urdf()
+    assert string_cdr(text) == serialize_message(String(data=text))
+    assert string_cdr("abc") == serialize_message(String(data="abc"))

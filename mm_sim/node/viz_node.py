@@ -13,8 +13,11 @@ k / rate s) it publishes, stamped with that sample's stamp:
 * ``joint_states`` (sensor_msgs/JointState): joints ``link`` (phi [rad], phi' [rad/s]) and
   ``nut`` (a [m], a' [m/s]), the joints of ``urdf/mm_joint.urdf``;
 
-and once at start (again if the plant reports other physics) ``robot_description``
-(std_msgs/String, latched): the URDF of the joint it draws.
+and with the first ground-truth sample (again if the plant reports other physics)
+``robot_description`` (std_msgs/String, latched): the URDF of the joint it draws. (At a
+sample, not at start: in one process it goes to the recorder over the intra-process bus in
+the sample's order, so a lockstep run records it at the same log time every run; it is also
+written to the middleware, where a viewer that joins later gets it.)
 
 It never slows the loop: a ground-truth sample costs a stamp read (8 bytes); only the
 decimated ones are decoded and drawn. An instant waits for the tracking controller's state of
@@ -29,6 +32,7 @@ scenario's plant), else the report's; when the plant's physics report on
 from __future__ import annotations
 
 import math
+import struct
 from types import SimpleNamespace
 from typing import Any
 
@@ -39,8 +43,8 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from mm_msgs_py import topics
-from mm_msgs_py.cdr import JointStateCdr
-from mm_msgs_py.intra_process import sample_publisher, sample_subscription
+from mm_msgs_py.cdr import CDR_LE, JointStateCdr
+from mm_msgs_py.intra_process import LocalPublisher, sample_publisher, sample_subscription
 from mm_msgs_py.marker_cdr import marker_array_cdr
 from mm_msgs_py.messages import (
     GroundTruth,
@@ -74,6 +78,17 @@ def ground_truth_from_cdr(data: bytes) -> GroundTruth:
         effort=effort,
     )
     return GroundTruth.from_msg(msg)
+
+
+def string_cdr(text: str) -> bytes:
+    """The CDR bytes of a ``std_msgs/String`` holding ``text``."""
+    data = text.encode()
+    return CDR_LE + struct.pack("<I", len(data) + 1) + data + b"\x00"
+
+
+def is_listened(pub: LocalPublisher) -> bool:
+    """Whether the bus publisher writes to the middleware itself now (a reader outside)."""
+    return pub.get_subscription_count() > pub.bus.readers_in_graph(pub.topic_name)
 
 
 def state_values(data: bytes | None) -> dict[str, float]:
@@ -114,10 +129,10 @@ class VizNode(Node):
         self._joints_pub = sample_publisher(
             self, JointState, topics.JOINT_STATES, qos_for(topics.JOINT_STATES)
         )
-        self._description_pub = self.create_publisher(
-            String, topics.ROBOT_DESCRIPTION, qos_for(topics.ROBOT_DESCRIPTION)
+        self._description_pub = sample_publisher(
+            self, String, topics.ROBOT_DESCRIPTION, qos_for(topics.ROBOT_DESCRIPTION)
         )
-        self._publish_description()
+        self._described = False  # robot_description sent (with the first ground truth)
         self._subs = [
             sample_subscription(
                 self,
@@ -150,6 +165,8 @@ class VizNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------
     def _on_truth(self, data: bytes) -> None:
+        if not self._described:
+            self._publish_description()
         if self._pending is not None:  # (its state never came: no tracking controller)
             self._publish(self._pending)
         stamp = feedback_stamp_from_cdr(data)
@@ -181,11 +198,17 @@ class VizNode(Node):
                 self.get_logger().info("drawing the physics the plant reports")
                 self.params = reported
                 self.scene = JointScene(JointGeometry.from_params(reported))
-                self._publish_description()
+                if self._described:
+                    self._publish_description()
 
     # --- outputs ------------------------------------------------------------------------------
     def _publish_description(self) -> None:
-        self._description_pub.publish(String(data=joint_urdf(self.params)))
+        data = string_cdr(joint_urdf(self.params))
+        pub = self._description_pub
+        self._described = True
+        if isinstance(pub, LocalPublisher) and not is_listened(pub):
+            pub.publisher.publish(data)  # (latched: for a viewer that joins later)
+        pub.publish(data)
 
     def scene_state(self, truth: GroundTruth) -> SceneState:
         """What the scene shows of a ground-truth sample and the controllers' latest state."""
