@@ -77,7 +77,7 @@ def test_up_runs_the_graph_and_stops_cleanly_on_sigint(executor, namespace, tmp_
     try:
         assert out.wait_for(proc, "Ctrl-C", STARTUP_TIMEOUT), out.text
         pids = [int(p) for p in re.findall(r"\bpid (\d+)", out.text)]
-        assert len(pids) == 5, out.text
+        assert len(pids) == 6, out.text  # (plant, planner, 2 controllers, recorder, mm_viz)
         assert f"namespace {namespace}" in out.text
 
         import rclpy
@@ -114,6 +114,7 @@ def test_up_runs_the_graph_and_stops_cleanly_on_sigint(executor, namespace, tmp_
         run = load_run(bag)
         assert run.message_counts.get(topics.MOTOR_FEEDBACK, 0) > 0
         assert len(run.feedback) > 0 and len(run.truth) > 0
+        assert run.message_counts.get(topics.SCENE, 0) > 0, "mm_viz's scene is in the bag"
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)

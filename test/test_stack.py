@@ -82,6 +82,8 @@ def test_the_stack_runs_a_lockstep_graph_in_one_process_and_records_it(namespace
     assert counts[f"{ns}/{topics.MICRO_VOLTAGE_COMMAND}"] == 1501
     run = analysis.load_run(bag)
     assert run.message_counts[topics.MOTOR_FEEDBACK] == 1501
+    # mm_viz records with it: 30 scene instants a second of plant time (0, 1/30, ... 1.5 s)
+    assert 45 <= run.message_counts.get(topics.SCENE, 0) <= 46
     # the plant's own section of config/plant.yaml applied, and the override on top of it
     assert run.truth["link_angle"][0] == pytest.approx(1.2, abs=1e-12)
     report = analysis.analyze(run)
