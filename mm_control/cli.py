@@ -99,15 +99,13 @@ def run_lockstep(
 
 
 def viz_factory(spec: ScenarioSpec) -> Any:
-    """What builds ``mm_viz`` for a lockstep run: drawing the scenario's plant, sim time."""
-    from rclpy.parameter import Parameter
-
+    """What builds ``mm_viz`` for a lockstep run, drawing the scenario's plant (no sim time:
+    it stamps with the ground truth's stamps, and a clock it does not read costs a period)."""
     from mm_control.runs.scenario_run import plant_model, plant_values
     from mm_sim.node.viz_node import VizNode
 
     params, _ = plant_model(plant_values(spec.scenario, spec.seed, spec.plant_overrides))
-    sim_time = [Parameter("use_sim_time", value=True)]
-    return lambda: VizNode(params, parameter_overrides=sim_time)
+    return lambda: VizNode(params)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

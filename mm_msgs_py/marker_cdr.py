@@ -102,14 +102,12 @@ _HEADS: dict[tuple[str, str, int, int], bytes] = {}
 _POINTS: dict[int, struct.Struct] = {}
 
 
-def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]) -> bytes:
-    """The CDR bytes of a MarkerArray of ``markers``, each stamped ``stamp_ns`` [ns] in
-    ``frame_id``."""
-    sec, nanosec = divmod(stamp_ns, _NS)
-    stamp = _TIME.pack(sec, nanosec)
-    out = bytearray(CDR_LE)
-    out += _U32.pack(len(markers))
+def _put_markers(
+    out: bytearray, stamp: bytes, frame_id: str, markers: Sequence[MarkerLike]
+) -> list[int]:
+    """Append ``markers`` to a MarkerArray's bytes; the offsets of their stamps."""
     heads, middle, tails = _HEADS, _MIDDLE, _TAILS
+    stamps = []
     for m in markers:
         pad = (-(len(out) - 4)) % 4
         if pad:
@@ -118,6 +116,7 @@ def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]
         head = heads.get(key)
         if head is None:
             head = heads[key] = _after_stamp(*key)
+        stamps.append(len(out))
         out += stamp  # header.stamp
         out += head
         pad = (-(len(out) - 4)) % 8
@@ -145,7 +144,42 @@ def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]
         out += text
         out += b"\x00"
         out += tails[(len(out) - 4) % 4]
+    return stamps
+
+
+def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]) -> bytes:
+    """The CDR bytes of a MarkerArray of ``markers``, each stamped ``stamp_ns`` [ns] in
+    ``frame_id``."""
+    out = bytearray(CDR_LE)
+    out += _U32.pack(len(markers))
+    _put_markers(out, _TIME.pack(*divmod(stamp_ns, _NS)), frame_id, markers)
     return bytes(out)
+
+
+class MarkerArrayCdr:
+    """``marker_array_cdr`` for arrays that begin with the same ``static`` markers every time:
+    their bytes are written once, and only their stamps are set at each ``encode``.
+
+        encoder = MarkerArrayCdr("base", scene.static)
+        data = encoder.encode(stamp_ns, moving_markers)     # static first, then these
+    """
+
+    def __init__(self, frame_id: str, static: Sequence[MarkerLike] = ()) -> None:
+        self.frame_id = frame_id
+        self.n_static = len(static)
+        block = bytearray(CDR_LE + b"\x00\x00\x00\x00")  # (the count: set at encode)
+        self._stamps = _put_markers(block, b"\x00" * 8, frame_id, static)
+        self._block = bytes(block)
+
+    def encode(self, stamp_ns: int, markers: Sequence[MarkerLike]) -> bytes:
+        """The CDR bytes of the MarkerArray of the static markers and then ``markers``."""
+        sec, nanosec = divmod(stamp_ns, _NS)
+        out = bytearray(self._block)
+        _U32.pack_into(out, 4, self.n_static + len(markers))
+        for at in self._stamps:
+            _TIME.pack_into(out, at, sec, nanosec)
+        _put_markers(out, _TIME.pack(sec, nanosec), self.frame_id, markers)
+        return bytes(out)
 
 
 __all__ = [
@@ -157,6 +191,7 @@ __all__ = [
     "SPHERE",
     "SPHERE_LIST",
     "TEXT_VIEW_FACING",
+    "MarkerArrayCdr",
     "MarkerLike",
     "marker_array_cdr",
 ]

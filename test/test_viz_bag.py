@@ -22,7 +22,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from visualization_msgs.msg import Marker, MarkerArray
 
-from mm_msgs_py.marker_cdr import marker_array_cdr
+from mm_msgs_py.marker_cdr import MarkerArrayCdr, marker_array_cdr
 from mm_sim.model.params import PlantParams
 from mm_sim.viz.scene import (
     FRAME,
@@ -58,8 +58,13 @@ def rclpy_marker_array(stamp_ns: int, shapes) -> MarkerArray:
     ],
 )
 def test_the_marker_array_bytes_are_what_rclpy_makes_of_the_same_markers(state):
-    shapes = JointScene(JointGeometry.from_params(PlantParams())).shapes(state)
+    scene = JointScene(JointGeometry.from_params(PlantParams()))
+    shapes = scene.shapes(state)
     ours = marker_array_cdr(state.stamp_ns, FRAME, shapes)
+    # (mm_viz's encoder: the static markers' bytes written once, their stamps set each time)
+    cached = MarkerArrayCdr(FRAME, scene.static)
+    cached.encode(0, scene.moving(state))
+    assert cached.encode(state.stamp_ns, scene.moving(state)) == ours
     expected = rclpy_marker_array(state.stamp_ns, shapes)
     # (rclpy leaves its padding bytes unset: the layout is compared by length and fields)
     assert len(ours) == len(serialize_message(expected))

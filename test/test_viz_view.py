@@ -19,7 +19,6 @@ pytest.importorskip("websockets")
 pytest.importorskip("visualization_msgs")
 
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 from viz_helpers import ROOT, FoxgloveClient, record_step_run
@@ -97,11 +96,10 @@ def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace):
     topic = f"{namespace}/viz/scene"
     client = FoxgloveClient(live.port, {topic})
     spec = load_scenario(ROOT / "config" / "scenarios" / "step_5deg.yaml")
-    sim_time = [Parameter("use_sim_time", value=True)]
     viz: list[VizNode] = []
 
     def make_viz() -> VizNode:
-        viz.append(VizNode(parameter_overrides=sim_time, namespace=namespace))
+        viz.append(VizNode(namespace=namespace))
         return viz[0]
 
     graph = LockstepGraph(

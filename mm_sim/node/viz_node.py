@@ -2,8 +2,9 @@
 
     mm_viz --ros-args -r __ns:=/joint4 -p rate:=30.0
 
-Subscribes ``plant/ground_truth`` (raw), both controllers' ``~/state`` (reference, mass
-estimate, safety mode) and ``plant/diagnostics`` (the plant's physics report). At ``rate``
+Subscribes ``plant/ground_truth`` (raw), the tracking controller's ``~/state`` (reference
+and mass estimate), both supervisors' ``~/safety`` (the arm held or not) and
+``plant/diagnostics`` (the plant's physics report). At ``rate``
 instants a second of plant time (default 30: the first ground-truth sample at or after each
 k / rate s) it publishes, stamped with that sample's stamp:
 
@@ -19,10 +20,12 @@ sample, not at start: in one process it goes to the recorder over the intra-proc
 the sample's order, so a lockstep run records it at the same log time every run; it is also
 written to the middleware, where a viewer that joins later gets it.)
 
-It never slows the loop: a ground-truth sample costs a stamp read (8 bytes); only the
-decimated ones are decoded and drawn. An instant waits for the tracking controller's state of
-the same stamp (its reference, for the error in the text) and is published when that arrives,
-or with the next ground-truth sample if it does not (no tracking controller).
+It never slows the loop: a ground-truth or state sample costs a stamp read (8 bytes); only
+the decimated ones are decoded and drawn, the static markers' bytes written once (measured:
+bench/bench_viz.py). An instant is published with the next ground-truth sample, when the
+tracking controller has answered it: its state (reference, for the error in the text, and
+m_hat) is then the one of the instant's stamp (the newest state is kept, not read, at each
+sample).
 
 The arm it draws: ``params`` given to the constructor (what ``mm_arm run`` passes: the
 scenario's plant), else the report's; when the plant's physics report on
@@ -32,7 +35,9 @@ scenario's plant), else the report's; when the plant's physics report on
 from __future__ import annotations
 
 import math
+import operator
 import struct
+from collections import deque
 from types import SimpleNamespace
 from typing import Any
 
@@ -45,14 +50,14 @@ from visualization_msgs.msg import MarkerArray
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import CDR_LE, JointStateCdr
 from mm_msgs_py.intra_process import LocalPublisher, sample_publisher, sample_subscription
-from mm_msgs_py.marker_cdr import marker_array_cdr
+from mm_msgs_py.marker_cdr import MarkerArrayCdr
 from mm_msgs_py.messages import (
+    GROUND_TRUTH_CDR,
     GroundTruth,
     MessageFormatError,
-    feedback_stamp_from_cdr,
     joint_state_from_cdr,
 )
-from mm_msgs_py.node_runtime import run_node
+from mm_msgs_py.node_runtime import LogThrottle, run_node
 from mm_msgs_py.parameters import declare, finish_parameters
 from mm_msgs_py.qos import qos_for
 from mm_msgs_py.validation import ParameterError
@@ -64,10 +69,32 @@ from mm_sim.viz.urdf import joint_urdf
 DEFAULT_RATE = 30.0  # Hz of plant time
 JOINT_STATES_CDR = JointStateCdr((topics.LINK_JOINT, topics.NUT_JOINT), 2, 2, 0)
 _NS = 1_000_000_000
+_STAMP = struct.Struct("<iI")  # a stamped message's header stamp, after the encapsulation
+
+
+def _truth_fields() -> dict[str, int]:
+    """GroundTruth field -> its index in ``GROUND_TRUTH_CDR.decode``'s values, found by
+    encoding a probe whose every field is distinct (so it follows ``mm_msgs_py.messages``)."""
+    probe = GroundTruth(0, *(float(i) for i in range(1, len(GroundTruth._fields))))
+    decoded = GROUND_TRUTH_CDR.decode(probe.to_cdr(0))
+    assert decoded is not None
+    values = decoded[1]
+    return {name: values.index(float(i)) for i, name in enumerate(GroundTruth._fields) if i}
+
+
+TRUTH_INDEX = _truth_fields()
+_TRUTH_SHOWN = operator.itemgetter(
+    *(
+        TRUTH_INDEX[f]
+        for f in ("link_angle", "nut_position", "spring_force_on_nut", "payload_mass")
+    )
+)
+_TRUTH_RATES = operator.itemgetter(TRUTH_INDEX["link_rate"], TRUTH_INDEX["nut_rate"])
 
 
 def ground_truth_from_cdr(data: bytes) -> GroundTruth:
-    """``GroundTruth`` of the CDR bytes of a ``plant/ground_truth`` sample (by row name)."""
+    """``GroundTruth`` of the CDR bytes of a ``plant/ground_truth`` sample (any layout with
+    the contract's row names)."""
     stamp, names, position, velocity, effort = joint_state_from_cdr(data)
     sec, nanosec = divmod(stamp, _NS)
     msg = SimpleNamespace(
@@ -78,6 +105,17 @@ def ground_truth_from_cdr(data: bytes) -> GroundTruth:
         effort=effort,
     )
     return GroundTruth.from_msg(msg)
+
+
+def truth_values(data: bytes) -> tuple[int, tuple[float, ...], tuple[float, float]]:
+    """(stamp, (phi, a, spring force, mass), (phi', a')) of a ground-truth sample: the plant's
+    own layout in one unpack, another one (same row names) the general way."""
+    fast = GROUND_TRUTH_CDR.decode(data)
+    if fast is not None:
+        return fast[0], _TRUTH_SHOWN(fast[1]), _TRUTH_RATES(fast[1])
+    t = ground_truth_from_cdr(data)
+    shown = (t.link_angle, t.nut_position, t.spring_force_on_nut, t.payload_mass)
+    return t.stamp_ns, shown, (t.link_rate, t.nut_rate)
 
 
 def string_cdr(text: str) -> bytes:
@@ -91,12 +129,23 @@ def is_listened(pub: LocalPublisher) -> bool:
     return pub.get_subscription_count() > pub.bus.readers_in_graph(pub.topic_name)
 
 
-def state_values(data: bytes | None) -> dict[str, float]:
-    """{signal: value} of a controller's ``~/state`` CDR bytes ({} for None)."""
-    if data is None:
-        return {}
-    _, names, position, _, _ = joint_state_from_cdr(data)
-    return dict(zip(names, position, strict=False))
+class StateReader:
+    """{signal: value} of a controller's ``~/state`` CDR bytes: the first read generically,
+    then in one unpack while the layout (names, lengths) stays that of the first."""
+
+    def __init__(self) -> None:
+        self._layout: JointStateCdr | None = None
+
+    def values(self, data: bytes | None) -> dict[str, float]:
+        if data is None:
+            return {}
+        if self._layout is not None:
+            fast = self._layout.decode(data)
+            if fast is not None:
+                return dict(zip(self._layout.names, fast[1], strict=False))
+        _, names, position, velocity, effort = joint_state_from_cdr(data)
+        self._layout = JointStateCdr(names, len(position), len(velocity), len(effort))
+        return dict(zip(names, position, strict=False))
 
 
 class VizNode(Node):
@@ -117,14 +166,15 @@ class VizNode(Node):
         finish_parameters(self)
         self.period_ns = round(_NS / float(rate))
         self.params = params or PlantParams()
-        self.scene = JointScene(JointGeometry.from_params(self.params))
+        self._set_scene(self.params)
+        self._tracking_reader = StateReader()
         self.published = 0  # scene instants sent
         self._due_ns = 0
         self._pending: bytes | None = None  # a due ground-truth sample waiting for its state
-        self._pending_ns = -1
-        self._tracking: bytes | None = None
-        self._balancing: bytes | None = None
+        self._tracking: deque[bytes] = deque(maxlen=1)  # the tracking ~/state, newest
+        self._held: dict[str, bool] = {}  # supervisor topic -> it holds the arm
         self._physics_reported = False
+        self._bad_input_log = LogThrottle(5.0)
         self._scene_pub = sample_publisher(self, MarkerArray, topics.SCENE, qos_for(topics.SCENE))
         self._joints_pub = sample_publisher(
             self, JointState, topics.JOINT_STATES, qos_for(topics.JOINT_STATES)
@@ -145,15 +195,17 @@ class VizNode(Node):
                 self,
                 JointState,
                 topics.TRACKING_STATE,
-                self._on_tracking,
+                lambda data, keep=self._tracking.append: keep(data),  # (newest kept)
                 qos_for(topics.TRACKING_STATE),
             ),
-            sample_subscription(
-                self,
-                JointState,
-                topics.BALANCING_STATE,
-                self._on_balancing,
-                qos_for(topics.BALANCING_STATE),
+            *(
+                self.create_subscription(
+                    DiagnosticArray,
+                    topic,
+                    lambda msg, topic=topic: self._on_safety(topic, msg),
+                    qos_for(topic),
+                )
+                for topic in (topics.TRACKING_SAFETY, topics.BALANCING_SAFETY)
             ),
             self.create_subscription(
                 DiagnosticArray,
@@ -167,20 +219,19 @@ class VizNode(Node):
     def _on_truth(self, data: bytes) -> None:
         if not self._described:
             self._publish_description()
-        if self._pending is not None:  # (its state never came: no tracking controller)
+        if self._pending is not None:  # (the sample before: its state is in by now)
             self._publish(self._pending)
-        stamp = feedback_stamp_from_cdr(data)
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        stamp = sec * _NS + nanosec
         if stamp >= self._due_ns:
-            self._pending, self._pending_ns = data, stamp
+            self._pending = data
             self._due_ns = (stamp // self.period_ns + 1) * self.period_ns
 
-    def _on_tracking(self, data: bytes) -> None:
-        self._tracking = data
-        if self._pending is not None and feedback_stamp_from_cdr(data) == self._pending_ns:
-            self._publish(self._pending)
-
-    def _on_balancing(self, data: bytes) -> None:
-        self._balancing = data
+    def _on_safety(self, topic: str, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            mode = {kv.key: kv.value for kv in status.values}.get("mode")
+            if mode is not None:
+                self._held[topic] = mode != "ok"
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         if self._physics_reported:
@@ -196,12 +247,16 @@ class VizNode(Node):
                 return
             if reported != self.params:
                 self.get_logger().info("drawing the physics the plant reports")
-                self.params = reported
-                self.scene = JointScene(JointGeometry.from_params(reported))
+                self._set_scene(reported)
                 if self._described:
                     self._publish_description()
 
     # --- outputs ------------------------------------------------------------------------------
+    def _set_scene(self, params: PlantParams) -> None:
+        self.params = params
+        self.scene = JointScene(JointGeometry.from_params(params))
+        self._encoder = MarkerArrayCdr(FRAME, self.scene.static)  # (their bytes once)
+
     def _publish_description(self) -> None:
         data = string_cdr(joint_urdf(self.params))
         pub = self._description_pub
@@ -210,37 +265,30 @@ class VizNode(Node):
             pub.publisher.publish(data)  # (latched: for a viewer that joins later)
         pub.publish(data)
 
-    def scene_state(self, truth: GroundTruth) -> SceneState:
-        """What the scene shows of a ground-truth sample and the controllers' latest state."""
-        tracking = state_values(self._tracking)
-        balancing = state_values(self._balancing)
-        held = tracking.get("safety_mode", 0.0) != 0.0 or balancing.get("safety_mode", 0.0) != 0.0
-        return SceneState(
-            truth.stamp_ns,
-            truth.link_angle,
-            truth.nut_position,
-            truth.spring_force_on_nut,
-            truth.payload_mass,
-            tracking.get("reference", math.nan),
-            tracking.get("mass_estimate", math.nan),
-            held,
-        )
-
     def _publish(self, data: bytes) -> None:
         self._pending = None
         try:
-            truth = ground_truth_from_cdr(data)
-            state = self.scene_state(truth)
-        except (MessageFormatError, ValueError, IndexError) as err:
-            self.get_logger().error(f"ground truth or state does not decode: {err}")
+            stamp, (phi, a, force, mass), (phi_rate, a_rate) = truth_values(data)
+            tracking = self._tracking_reader.values(self._tracking[0] if self._tracking else None)
+        except (MessageFormatError, ValueError, IndexError, struct.error) as err:
+            if self._bad_input_log.due():
+                self.get_logger().error(
+                    f"ground truth or state does not decode: {err}"
+                    + self._bad_input_log.and_more()
+                )
             return
-        stamp = state.stamp_ns
-        self._scene_pub.publish(marker_array_cdr(stamp, FRAME, self.scene.shapes(state)))
-        self._joints_pub.publish(
-            JOINT_STATES_CDR.encode(
-                stamp, (truth.link_angle, truth.nut_position, truth.link_rate, truth.nut_rate)
-            )
+        state = SceneState(
+            stamp,
+            phi,
+            a,
+            force,
+            mass,
+            tracking.get("reference", math.nan),
+            tracking.get("mass_estimate", math.nan),
+            any(self._held.values()),
         )
+        self._scene_pub.publish(self._encoder.encode(stamp, self.scene.moving(state)))
+        self._joints_pub.publish(JOINT_STATES_CDR.encode(stamp, (phi, a, phi_rate, a_rate)))
         self.published += 1
 
 

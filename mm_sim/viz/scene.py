@@ -230,12 +230,16 @@ class JointScene:
         self._text_at = (0.0, 0.0, g.link_length + 0.12)
 
     def shapes(self, state: SceneState) -> list[Shape]:
-        """Every marker of the scene at ``state`` (static ones first)."""
+        """Every marker of the scene at ``state`` (the static ones first)."""
+        return [*self.static, *self.moving(state)]
+
+    def moving(self, state: SceneState) -> list[Shape]:
+        """The markers that follow the state (``shapes`` without the static ones)."""
         g = self.geometry
         phi, a = state.link_angle, state.nut_position
         half = g.on_link(0.5 * g.link_length, phi)
         d = payload_diameter(state.payload_mass)
-        out = list(self.static)
+        out: list[Shape] = []
         out.append(
             Shape(
                 "link",
