@@ -7,8 +7,9 @@ Runs ``LockstepGraph`` (plant + planner + 2 controllers, EventsExecutor, the cha
 on the shared machine hits all of them alike: alone; with ``mm_viz`` (30 Hz of plant time: its
 scene built and encoded, no reader); with the recorder (writing a bag to a temp dir); with the
 recorder and ``mm_viz`` (what ``mm_arm run`` runs). Prints every run's x real time (plant
-seconds per wall second from sample 0 to the end) and, per pair, the best of each and their
-ratio; the target: with ``mm_viz`` >= 0.95x without (within 5 %), both pairs. The scene
+seconds per wall second from sample 0 to the end; and per CPU second of the thread that runs
+the graph, which a loaded machine's preemption does not inflate) and, per pair, the best of
+each and their ratio; the target: with ``mm_viz`` >= 0.95x without (within 5 %), both pairs. The scene
 instants published and the bag's message count are printed as a check that it ran.
 Not a timed test: the machine is shared; the load average is printed.
 """
@@ -19,6 +20,7 @@ import argparse
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
@@ -56,13 +58,16 @@ def run(setup: str, seconds: float, tmp: Path, index: int) -> dict[str, float]:
     graph = LockstepGraph(
         chapter5_move(seconds, hold=0.0), namespace=ns, executor="events", extra_nodes=extra
     )
+    cpu0 = time.thread_time()
     try:
         graph.run()
+        cpu = time.thread_time() - cpu0
     finally:
         graph.shutdown()
     recorder = [n for n in graph.nodes if hasattr(n, "bag")]
     return {
         "rtf": seconds / graph.lockstep_wall_time,
+        "cpu_rtf": seconds / cpu,
         "scenes": float(viz[0].published) if viz else 0.0,
         "written": float(recorder[0].bag.message_count) if recorder else 0.0,
     }
@@ -72,34 +77,41 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="plant time per run [s]")
     ap.add_argument("--rounds", type=int, default=3, help="runs of each set-up, alternated")
+    ap.add_argument("--no-recorder", action="store_true", help="only the two without it")
     args = ap.parse_args()
     import rclpy
 
     rclpy.init()
-    best: dict[str, float] = dict.fromkeys(SETUPS, 0.0)
+    setups = SETUPS if not args.no_recorder else SETUPS[:2]
+    best: dict[str, float] = dict.fromkeys(setups, 0.0)
+    best_cpu: dict[str, float] = dict.fromkeys(setups, 0.0)
     print(f"load average {os.getloadavg()[0]:.2f}; {args.seconds:g} s of plant time a run")
     with tempfile.TemporaryDirectory(prefix="bench_viz_") as tmp:
         index = 0
         for r in range(args.rounds):
-            for setup in SETUPS:
+            for setup in setups:
                 out = run(setup, args.seconds, Path(tmp), index)
                 index += 1
                 best[setup] = max(best[setup], out["rtf"])
+                best_cpu[setup] = max(best_cpu[setup], out["cpu_rtf"])
                 print(
                     f"round {r + 1} {setup:14s} {out['rtf']:6.2f}x real time"
+                    f" ({out['cpu_rtf']:6.2f}x of its thread's CPU time)"
                     f"  scenes {out['scenes']:.0f}  bag messages {out['written']:.0f}",
                     flush=True,
                 )
     rclpy.try_shutdown()
     print(f"load average {os.getloadavg()[0]:.2f}")
     ok = True
-    for base in ("graph", "graph+rec"):
+    for base in ("graph", "graph+rec")[: len(setups) // 2]:
         ratio = best[base + "+viz"] / best[base]
+        cpu_ratio = best_cpu[base + "+viz"] / best_cpu[base]
         ok &= ratio >= TARGET_RATIO
         print(
             f"{base:10s} best {best[base]:6.2f}x, with mm_viz {best[base + '+viz']:6.2f}x: "
             f"ratio {ratio:.3f} (target >= {TARGET_RATIO}: "
-            f"{'ok' if ratio >= TARGET_RATIO else 'MISS'})"
+            f"{'ok' if ratio >= TARGET_RATIO else 'MISS'}); of CPU time "
+            f"{best_cpu[base]:6.2f}x / {best_cpu[base + '+viz']:6.2f}x: ratio {cpu_ratio:.3f}"
         )
     return 0 if ok else 1
 

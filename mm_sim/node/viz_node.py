@@ -172,6 +172,7 @@ class VizNode(Node):
         self._due_ns = 0
         self._pending: bytes | None = None  # a due ground-truth sample waiting for its state
         self._tracking: deque[bytes] = deque(maxlen=1)  # the tracking ~/state, newest
+        self._tracking_tap: list[tuple[int, Any, bytes]] = []  # (the same, on a bus)
         self._held: dict[str, bool] = {}  # supervisor topic -> it holds the arm
         self._physics_reported = False
         self._bad_input_log = LogThrottle(5.0)
@@ -191,12 +192,15 @@ class VizNode(Node):
                 self._on_truth,
                 qos_for(topics.GROUND_TRUTH),
             ),
+            # (on a bus a tap: the publisher appends to the list, no delivery; from another
+            # process the callback keeps the newest)
             sample_subscription(
                 self,
                 JointState,
                 topics.TRACKING_STATE,
-                lambda data, keep=self._tracking.append: keep(data),  # (newest kept)
+                lambda data, keep=self._tracking.append: keep(data),
                 qos_for(topics.TRACKING_STATE),
+                tap=(self._tracking_tap, None),
             ),
             *(
                 self.create_subscription(
@@ -207,13 +211,10 @@ class VizNode(Node):
                 )
                 for topic in (topics.TRACKING_SAFETY, topics.BALANCING_SAFETY)
             ),
-            self.create_subscription(
-                DiagnosticArray,
-                topics.DIAGNOSTICS,
-                self._on_diagnostics,
-                qos_for(topics.DIAGNOSTICS),
-            ),
         ]
+        self._diagnostics_sub = self.create_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, qos_for(topics.DIAGNOSTICS)
+        )
 
     # --- inputs -------------------------------------------------------------------------------
     def _on_truth(self, data: bytes) -> None:
@@ -240,6 +241,9 @@ class VizNode(Node):
             if status.name != topics.PHYSICS_STATUS:
                 continue
             self._physics_reported = True
+            # (the physics is read-only in the plant: 10 Hz deliveries from now on would
+            # cost the loop for nothing)
+            self.destroy_subscription(self._diagnostics_sub)
             try:
                 reported = params_from_physics_text({kv.key: kv.value for kv in status.values})
             except ParameterError as err:
@@ -265,11 +269,18 @@ class VizNode(Node):
             pub.publisher.publish(data)  # (latched: for a viewer that joins later)
         pub.publish(data)
 
+    def _newest_tracking(self) -> bytes | None:
+        tap = self._tracking_tap
+        if tap:
+            self._tracking.append(tap[-1][2])
+            tap.clear()  # (read once an instant: the list stays short)
+        return self._tracking[0] if self._tracking else None
+
     def _publish(self, data: bytes) -> None:
         self._pending = None
         try:
             stamp, (phi, a, force, mass), (phi_rate, a_rate) = truth_values(data)
-            tracking = self._tracking_reader.values(self._tracking[0] if self._tracking else None)
+            tracking = self._tracking_reader.values(self._newest_tracking())
         except (MessageFormatError, ValueError, IndexError, struct.error) as err:
             if self._bad_input_log.due():
                 self.get_logger().error(
