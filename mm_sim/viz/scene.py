@@ -39,6 +39,11 @@ SPRING_TURNS = 10
 SPRING_WIDTH = 0.012  # m: the coil's half width
 SCREW_OVERHANG = 0.02  # m of screw past the nut's upper stop
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
+# the coil's inner points: (fraction of the way from anchor to nut, offset across it [m])
+_COIL_STEPS = tuple(
+    (i / (2 * SPRING_TURNS), SPRING_WIDTH if i % 2 else -SPRING_WIDTH)
+    for i in range(1, 2 * SPRING_TURNS)
+)
 _Y_AXIS = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))  # turns a marker's z axis onto +y
 STEEL = (0.55, 0.6, 0.68, 1.0)
 LINK_OK = (0.2, 0.45, 0.8, 1.0)
@@ -131,14 +136,8 @@ class JointGeometry:
         # a unit vector across the spring in the link's plane (x-z): the zigzag's direction
         norm = math.hypot(dx, dz) or 1.0
         px, pz = -dz / norm, dx / norm
-        n = 2 * SPRING_TURNS
-        points = [(x0, y0, z0)]
-        for i in range(1, n):
-            f = i / n
-            side = SPRING_WIDTH if i % 2 else -SPRING_WIDTH
-            points.append((x0 + f * dx + side * px, y0 + f * dy, z0 + f * dz + side * pz))
-        points.append((x1, y1, z1))
-        return tuple(points)
+        inner = [(x0 + f * dx + w * px, y0 + f * dy, z0 + f * dz + w * pz) for f, w in _COIL_STEPS]
+        return ((x0, y0, z0), *inner, (x1, y1, z1))
 
 
 def payload_diameter(mass: float) -> float:
