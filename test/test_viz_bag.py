@@ -149,3 +149,21 @@ def test_the_robot_description_bytes_are_what_rclpy_makes():
     text = joint_urdf()
     assert string_cdr(text) == serialize_message(String(data=text))
     assert string_cdr("abc") == serialize_message(String(data="abc"))
+
+
+def test_the_animation_of_the_run_has_a_frame_every_speed_over_fps(recorded_run, tmp_path):
+    from PIL import Image
+
+    from mm_control.analysis import load_run
+    from mm_control.analysis.animation import animate, frame_png
+
+    run = load_run(recorded_run)
+    # 0.5 s of plant time at 20 fps and half speed: a frame every 25 ms, 21 frames
+    path = animate(run, tmp_path / "a.mp4", fps=20, speed=0.5, start=1.4, end=1.9)
+    assert path.suffix in (".mp4", ".gif") and path.stat().st_size > 10_000
+    if path.suffix == ".gif":  # (no ffmpeg: Pillow's GIF, its frames countable)
+        with Image.open(path) as gif:
+            assert gif.n_frames == 21
+    png = frame_png(run, 1.7, tmp_path / "f.png")
+    with Image.open(png) as im:
+        assert im.size[0] > 400 and im.size[1] > 400

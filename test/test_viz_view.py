@@ -26,6 +26,7 @@ from viz_helpers import ROOT, FoxgloveClient, record_step_run
 from mm_control.runs.graph import LockstepGraph
 from mm_control.runs.scenario_file import load_scenario
 from mm_control.viewer.server import BagServer, LiveServer, read_bag
+from mm_control.viewer.snapshot import scene_png
 from mm_sim.node.viz_node import VizNode
 from mm_sim.viz.scene import angle_of_orientation
 
@@ -81,7 +82,7 @@ def test_a_bag_served_to_a_websocket_client_gives_its_scene_in_order(tmp_path):
     assert log_times == sorted(log_times)
 
 
-def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace):
+def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace, tmp_path):
     live = LiveServer(namespace, port=0)
     executor = SingleThreadedExecutor()
     executor.add_node(live.node)
@@ -131,3 +132,6 @@ def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace):
     assert all(abs(a - b) < 1e-6 for a, b in compared)
     phis = [phi for phi, _ in compared]
     assert max(phis) - min(phis) > math.radians(4.0)  # it followed the 5 deg step
+    # what a viewer would show of the last one (docs/visualisation.md's figure is made so)
+    last = deserialize_message(client.received[-1][2], MarkerArray)
+    assert scene_png(last, tmp_path / "scene.png").stat().st_size > 10_000
