@@ -22,6 +22,7 @@ MODULES = [
     "mm_control.nodes.tracking_node",
     "mm_control.nodes.balancing_node",
     "mm_control.bags.recorder_node",
+    "mm_sim.node.viz_node",
 ]
 
 

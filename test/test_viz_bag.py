@@ -167,3 +167,31 @@ def test_the_animation_of_the_run_has_a_frame_every_speed_over_fps(recorded_run,
     png = frame_png(run, 1.7, tmp_path / "f.png")
     with Image.open(png) as im:
         assert im.size[0] > 400 and im.size[1] > 400
+
+
+def test_mm_viz_draws_rate_instants_a_second_of_plant_time_and_refuses_a_bad_rate(ros):
+    from rclpy.parameter import Parameter
+
+    from mm_msgs_py.messages import GroundTruth
+    from mm_msgs_py.validation import ParameterError
+    from mm_sim.node.viz_node import VizNode
+
+    with pytest.raises(ParameterError, match="rate"):
+        VizNode(parameter_overrides=[Parameter("rate", value=0.0)])
+    node = VizNode(namespace="/viz_rate", parameter_overrides=[Parameter("rate", value=10.0)])
+    sent: list[bytes] = []
+    node._scene_pub.publish = sent.append  # (what it would send)
+    try:
+        for k in range(1001):  # 1 s of 1 kHz ground truth, the link turning
+            truth = GroundTruth(k * 1_000_000, 1.0 + 1e-3 * k, *[0.5] * 18)
+            node._on_truth(truth.to_cdr(k * 1_000_000))
+    finally:
+        node.destroy_node()
+    arrays = [deserialize_message(data, MarkerArray) for data in sent]
+    links = [next(m for m in a.markers if m.ns == "link") for a in arrays]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in links]
+    assert stamps == [k * 100_000_000 for k in range(10)]  # (1.0 s: with the next sample)
+    for stamp, m in zip(stamps, links, strict=True):
+        q = m.pose.orientation
+        phi = angle_of_orientation((q.x, q.y, q.z, q.w))
+        assert abs(phi - (1.0 + 1e-3 * stamp / 1e6)) < 1e-9
