@@ -6,7 +6,7 @@
 Starts ``mm_plant`` (config/plant.yaml), ``mm_planner``, ``mm_tracking_controller`` and
 ``mm_balancing_controller`` (config/controllers.yaml) and, with ``--record OUT``,
 ``mm_recorder`` (bag directory OUT, which must not exist) with ``mm_viz`` (the 3-D scene in
-the bag; ``--no-viz``: without), each as ``python -m <module>
+the bag; ``--no-viz``: without; ``--viz``: also without recording), each as ``python -m <module>
 --ros-args ...`` in its own session (a terminal's Ctrl-C reaches only this process, which
 stops them in order; each gets SIGTERM should this process die). The shipped files come from
 ``scenario_file.config_dir()``; every ``--params-file`` is passed to every node after them
@@ -308,6 +308,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--ns", metavar="NAME", help="namespace of every node (e.g. joint4)")
     ap.add_argument("--record", metavar="OUT", type=Path, help="record a bag to OUT (new)")
     ap.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) when recording")
+    ap.add_argument("--viz", action="store_true", help="mm_viz without recording (mm_arm view)")
     ap.add_argument(
         "--params-file",
         metavar="FILE",
@@ -339,7 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     names = [PLANT, PLANNER, TRACKING, BALANCING] + ([RECORDER] if args.record else [])
-    names += [VIZ] if args.record and not args.no_viz else []
+    names += [VIZ] if (args.record and not args.no_viz) or args.viz else []
     log_dir = (args.log_dir or default_log_dir()).resolve()
     log_dir.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
