@@ -4,9 +4,9 @@
 
 Subscribes ``plant/ground_truth`` (raw), the tracking controller's ``~/state`` (reference
 and mass estimate), both supervisors' ``~/safety`` (the arm held or not) and
-``plant/diagnostics`` (the plant's physics report). At ``rate``
-instants a second of plant time (default 30: the first ground-truth sample at or after each
-k / rate s) it publishes, stamped with that sample's stamp:
+``plant/diagnostics`` (the plant's physics report). At ``rate`` instants a second of plant
+time (default 30: the first ground-truth sample at or after each k / rate s) it publishes,
+stamped with that sample's stamp:
 
 * ``viz/scene`` (visualization_msgs/MarkerArray, frame ``base``): the scene of
   ``mm_sim.viz.scene`` (base, link, payload, spring, nut and its target, screw, stops, both
@@ -29,7 +29,8 @@ sample).
 
 The arm it draws: ``params`` given to the constructor (what ``mm_arm run`` passes: the
 scenario's plant), else the report's; when the plant's physics report on
-``plant/diagnostics`` differs, that is drawn from then on (logged once).
+``plant/diagnostics`` differs, that is drawn from then on (logged; the subscription ends
+with the first report: the plant's physics is read-only).
 """
 
 from __future__ import annotations
