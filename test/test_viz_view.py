@@ -135,3 +135,25 @@ def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace, tmp_
     # what a viewer would show of the last one (docs/visualisation.md's figure is made so)
     last = deserialize_message(client.received[-1][2], MarkerArray)
     assert scene_png(last, tmp_path / "scene.png").stat().st_size > 10_000
+
+
+def test_the_bag_player_plays_by_log_time_at_its_speed_and_seeks_with_the_latched_topics():
+    from mm_control.viewer.server import BagPlayer
+
+    s = 1_000_000_000
+    messages = [(k * s, "/viz/scene", b"%d" % k) for k in range(10)]
+    messages.append((3 * s + 1, "/robot_description", b"urdf"))
+    player = BagPlayer(messages, speed=2.0)
+    due, seeked = player.advance(1.0)  # 1 s of wall at 2x: plant 0..2 s
+    assert [t for t, _, _ in due] == [0, s, 2 * s] and not seeked
+    player.seek(6 * s)
+    due, seeked = player.advance(0.0)
+    assert seeked and [t for t, _, _ in due] == [6 * s]
+    assert player.latched_before(("/robot_description",)) == [
+        (3 * s + 1, "/robot_description", b"urdf")
+    ]
+    player.playing = False
+    assert player.advance(10.0) == ([], False)  # paused: nothing, the cursor stays
+    player.playing = True
+    due, _ = player.advance(10.0)
+    assert [t for t, _, _ in due] == [7 * s, 8 * s, 9 * s] and player.ended

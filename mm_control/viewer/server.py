@@ -173,7 +173,7 @@ class BagServer:
         self._stop = threading.Event()
 
     def run(self, loop: bool = False, tick: float = 0.01) -> None:
-        """Play until the end (or, with ``loop``, again from the start) or ``stop``."""
+        """Play (at the end: pause, or with ``loop`` from the start again) until ``stop``."""
         p = self.player
         last = time.monotonic()
         while not self._stop.wait(tick):
@@ -215,11 +215,7 @@ def serve_bag(
         return 2
     print(f"mm_arm view: serving {bag} on ws://{host}:{server.port} (Ctrl-C stops)", flush=True)
     try:
-        server.run(loop)
-        while True:  # (at the end: keep serving for seeks until Ctrl-C)
-            time.sleep(0.5)
-            if server.player.playing:
-                server.run(loop)
+        server.run(loop)  # (at the end it pauses and serves on: a seek plays again)
     except KeyboardInterrupt:
         pass
     finally:
