@@ -71,7 +71,7 @@ class _SideView:
         ax = self.ax = fig.add_subplot(grid[0])
         reach = g.link_length + 0.08
         ax.set_xlim(-reach, reach)
-        ax.set_ylim(-0.1, max(reach, g.nut_max + 0.12))
+        ax.set_ylim(-reach, max(reach, g.nut_max + 0.12))  # (the link hangs down to its stop)
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("z [m]")
@@ -96,7 +96,7 @@ class _SideView:
         self.ghost = Rectangle((-w / 2, 0), w, h, color=sc.NUT[:3], alpha=0.3, zorder=4)
         ax.add_patch(self.nut)
         ax.add_patch(self.ghost)
-        self.text = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", family="monospace")
+        self.text = ax.text(1.04, 0.97, "", transform=ax.transAxes, va="top", family="monospace")
         sig = track.sig
         err = np.degrees(sig.phi_d - sig.phi)
         ax_e = self.ax_e = fig.add_subplot(grid[1])
