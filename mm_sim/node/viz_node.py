@@ -2,11 +2,12 @@
 
     mm_viz --ros-args -r __ns:=/joint4 -p rate:=30.0
 
-Subscribes ``plant/ground_truth`` (raw), the tracking controller's ``~/state`` (reference
-and mass estimate), both supervisors' ``~/safety`` (the arm held or not) and
-``plant/diagnostics`` (the plant's physics report). At ``rate`` instants a second of plant
-time (default 30: the first ground-truth sample at or after each k / rate s) it publishes,
-stamped with that sample's stamp:
+Subscribes ``plant/ground_truth`` (raw), ``motors/feedback`` (only its arrival: the plant
+publishes a sample's ground truth just before its feedback), the tracking controller's
+``~/state`` (reference and mass estimate), both supervisors' ``~/safety`` (the arm held or
+not) and ``plant/diagnostics`` (the plant's physics report). At ``rate`` instants a second of
+plant time (default 30: the first ground-truth sample at or after each k / rate s) it
+publishes, stamped with that sample's stamp:
 
 * ``viz/scene`` (visualization_msgs/MarkerArray, frame ``base``): the scene of
   ``mm_sim.viz.scene`` (base, link, payload, spring, nut and its target, screw, stops, both
@@ -20,12 +21,12 @@ sample, not at start: in one process it goes to the recorder over the intra-proc
 the sample's order, so a lockstep run records it at the same log time every run; it is also
 written to the middleware, where a viewer that joins later gets it.)
 
-It never slows the loop: a ground-truth or state sample costs a stamp read (8 bytes); only
-the decimated ones are decoded and drawn, the static markers' bytes written once (measured:
-bench/bench_viz.py). An instant is published with the next ground-truth sample, when the
-tracking controller has answered it: its state (reference, for the error in the text, and
-m_hat) is then the one of the instant's stamp (the newest state is kept, not read, at each
-sample).
+It never slows the loop: a sample costs a call and a stamp read (8 bytes); on an
+intra-process bus the ground truth and the state are taps (no delivery), the feedback one
+more reader of a delivery made anyway; only the decimated samples are decoded and drawn, the
+static markers' bytes written once (measured: bench/bench_viz.py). An instant is published
+with the next sample, when the tracking controller has answered it: its state (reference,
+for the error in the text, and m_hat) is then the one of the instant's stamp.
 
 The arm it draws: ``params`` given to the constructor (what ``mm_arm run`` passes: the
 scenario's plant), else the report's; when the plant's physics report on
@@ -130,6 +131,15 @@ def is_listened(pub: LocalPublisher) -> bool:
     return pub.get_subscription_count() > pub.bus.readers_in_graph(pub.topic_name)
 
 
+def _newest(kept: deque[bytes], tap: list[tuple[int, Any, bytes]]) -> bytes | None:
+    """The newest message of a topic kept by ``kept.append`` (from another process) or by a
+    bus tap into ``tap`` (emptied here: it is read a few times a second, so it stays short)."""
+    if tap:
+        kept.append(tap[-1][2])
+        tap.clear()
+    return kept[0] if kept else None
+
+
 class StateReader:
     """{signal: value} of a controller's ``~/state`` CDR bytes: the first read generically,
     then in one unpack while the layout (names, lengths) stays that of the first."""
@@ -172,6 +182,8 @@ class VizNode(Node):
         self.published = 0  # scene instants sent
         self._due_ns = 0
         self._pending: bytes | None = None  # a due ground-truth sample waiting for its state
+        self._truth: deque[bytes] = deque(maxlen=1)  # the newest ground-truth sample
+        self._truth_tap: list[tuple[int, Any, bytes]] = []  # (the same, on a bus)
         self._tracking: deque[bytes] = deque(maxlen=1)  # the tracking ~/state, newest
         self._tracking_tap: list[tuple[int, Any, bytes]] = []  # (the same, on a bus)
         self._held: dict[str, bool] = {}  # supervisor topic -> it holds the arm
@@ -186,15 +198,24 @@ class VizNode(Node):
         )
         self._described = False  # robot_description sent (with the first ground truth)
         self._subs = [
+            # The feedback paces it (on a bus one more reader of a delivery made anyway); the
+            # ground truth and the tracking state are only kept: on a bus by a tap (the
+            # publisher appends to a list, no delivery), from another process the newest.
+            sample_subscription(
+                self,
+                JointState,
+                topics.MOTOR_FEEDBACK,
+                self._on_feedback,
+                qos_for(topics.MOTOR_FEEDBACK),
+            ),
             sample_subscription(
                 self,
                 JointState,
                 topics.GROUND_TRUTH,
-                self._on_truth,
+                lambda data, keep=self._truth.append: keep(data),
                 qos_for(topics.GROUND_TRUTH),
+                tap=(self._truth_tap, None),
             ),
-            # (on a bus a tap: the publisher appends to the list, no delivery; from another
-            # process the callback keeps the newest)
             sample_subscription(
                 self,
                 JointState,
@@ -218,11 +239,15 @@ class VizNode(Node):
         )
 
     # --- inputs -------------------------------------------------------------------------------
-    def _on_truth(self, data: bytes) -> None:
+    def _on_feedback(self, _data: bytes) -> None:
+        """A sample: the plant has published its ground truth (just before the feedback)."""
         if not self._described:
             self._publish_description()
-        if self._pending is not None:  # (the sample before: its state is in by now)
+        if self._pending is not None:  # (the instant before: answered by now)
             self._publish(self._pending)
+        data = _newest(self._truth, self._truth_tap)
+        if data is None:
+            return
         sec, nanosec = _STAMP.unpack_from(data, 4)
         stamp = sec * _NS + nanosec
         if stamp >= self._due_ns:
@@ -270,18 +295,11 @@ class VizNode(Node):
             pub.publisher.publish(data)  # (latched: for a viewer that joins later)
         pub.publish(data)
 
-    def _newest_tracking(self) -> bytes | None:
-        tap = self._tracking_tap
-        if tap:
-            self._tracking.append(tap[-1][2])
-            tap.clear()  # (read once an instant: the list stays short)
-        return self._tracking[0] if self._tracking else None
-
     def _publish(self, data: bytes) -> None:
         self._pending = None
         try:
             stamp, (phi, a, force, mass), (phi_rate, a_rate) = truth_values(data)
-            tracking = self._tracking_reader.values(self._newest_tracking())
+            tracking = self._tracking_reader.values(_newest(self._tracking, self._tracking_tap))
         except (MessageFormatError, ValueError, IndexError, struct.error) as err:
             if self._bad_input_log.due():
                 self.get_logger().error(
