@@ -9,8 +9,8 @@ scene built and encoded, no reader); with the recorder (writing a bag to a temp 
 recorder and ``mm_viz`` (what ``mm_arm run`` runs). Prints every run's x real time (plant
 seconds per wall second from sample 0 to the end; and per CPU second of the thread that runs
 the graph, which a loaded machine's preemption does not inflate) and, per pair, the best of
-each and their ratio; the target: with ``mm_viz`` >= 0.95x without (within 5 %), both pairs. The scene
-instants published and the bag's message count are printed as a check that it ran.
+each and their ratio; the target: with ``mm_viz`` >= 0.95x without (within 5 %), both pairs.
+The scene instants published and the bag's message count are printed as a check that it ran.
 Not a timed test: the machine is shared; the load average is printed.
 """
 
