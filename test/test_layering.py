@@ -51,6 +51,8 @@ ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajec
 ROS_FREE_MODULES = (
     "mm_msgs_py.topics",
     "mm_msgs_py.marker_cdr",
+    "mm_control.viewer.command",
+    "mm_control.viewer.snapshot",
     "mm_msgs_py.units",
     "mm_msgs_py.validation",
     "mm_msgs_py.metrics",
