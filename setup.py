@@ -19,6 +19,7 @@ setup(
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/config/sweeps", glob("config/sweeps/*.yaml")),
         (f"share/{PACKAGE}/config/score", glob("config/score/*.yaml")),
+        (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
     package_data={"mm_sim": ["py.typed"], "mm_control": ["py.typed"], "mm_msgs_py": ["py.typed"]},
     python_requires=">=3.10",
@@ -43,10 +44,13 @@ setup(
             "ros-diagnostic-msgs",
             "ros-std-srvs",
             "ros-rmw-fastrtps-cpp",
+            "ros-visualization-msgs",
         ],
         "test": ["pytest", "ruff", "control>=0.10"],
         # `mm_arm sweep --backend ray`: the cases as Ray tasks, locally or on a cluster
         "ray": ["ray>=2.9"],
+        # `mm_arm view`: the scene live or from a bag over the Foxglove WebSocket protocol
+        "viz": ["foxglove-sdk>=0.30", "websockets>=12"],  # (websockets: the test's client)
     },
     zip_safe=True,
     maintainer="mm_arm developers",
@@ -58,6 +62,7 @@ setup(
             "mm_plant = mm_sim.node.plant_node:main",
             "mm_recorder = mm_control.bags.recorder_node:main",
             "mm_planner = mm_control.nodes.planner_node:main",
+            "mm_viz = mm_sim.node.viz_node:main",
             "mm_tracking_controller = mm_control.nodes.tracking_node:main",
             "mm_balancing_controller = mm_control.nodes.balancing_node:main",
             "mm_stack = mm_control.cli:stack_main",

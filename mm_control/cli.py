@@ -9,6 +9,7 @@
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
     mm_arm score CONTROLLER_CONFIG [...] [--suite standard|quick|FILE.yaml] [-o DIR] [--json OUT]
     mm_arm goal DEG:S [DEG:S ...] [--ns NAME] [--timeout S] [--json]
+    mm_arm urdf | animate BAG | view BAG|--live     (mm_control.viewer.command: seeing the arm)
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -30,6 +31,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from mm_control.runs.scenario_file import ScenarioError, ScenarioSpec, config_dir, load_scenario
 
@@ -44,6 +46,9 @@ VERB_HELP = {
     "sweep": "many cases of a scenario (grid, Monte Carlo, Ray)",
     "score": "rank controllers on a versioned suite",
     "goal": "send a goal to a running graph, print the verdict",
+    "urdf": "write the joint's URDF from its physics parameters",
+    "animate": "an animation (GIF / MP4) of a recorded run",
+    "view": "serve the 3-D scene to Foxglove (live or a bag)",
 }
 
 
@@ -57,8 +62,11 @@ def _progress(spec: ScenarioSpec, t: float, wall: float, done: bool = False) -> 
     sys.stderr.flush()
 
 
-def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str) -> Path | None:
-    """Run one scenario in-process; return the bag directory (None without recording)."""
+def run_lockstep(
+    spec: ScenarioSpec, out_dir: Path, record: bool, executor: str, viz: bool = True
+) -> Path | None:
+    """Run one scenario in-process; return the bag directory (None without recording).
+    ``viz``: with the recorder, ``mm_viz`` too (the 3-D scene in the bag)."""
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -69,6 +77,8 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     bag = out_dir / "bag" if record else None
     try:
         extra = []
+        if bag is not None and viz:
+            extra.append(viz_factory(spec))
         if bag is not None:
             from mm_control.bags.recorder_node import RecorderNode
 
@@ -103,6 +113,16 @@ def run_lockstep(spec: ScenarioSpec, out_dir: Path, record: bool, executor: str)
     finally:
         rclpy.try_shutdown()
     return bag
+
+
+def viz_factory(spec: ScenarioSpec) -> Any:
+    """What builds ``mm_viz`` for a lockstep run, drawing the scenario's plant (no sim time:
+    it stamps with the ground truth's stamps, and a clock it does not read costs a period)."""
+    from mm_control.runs.scenario_run import plant_model, plant_values
+    from mm_sim.node.viz_node import VizNode
+
+    params, _ = plant_model(plant_values(spec.scenario, spec.seed, spec.plant_overrides))
+    return lambda: VizNode(params)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -155,7 +175,7 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
             print(f"mm_arm run: {out_dir / 'bag'} exists; choose another -o", file=sys.stderr)
             return 2
         out_dir.mkdir(parents=True, exist_ok=True)
-        bag = run_lockstep(spec, out_dir, record=not args.no_record, executor=args.executor)
+        bag = run_lockstep(spec, out_dir, not args.no_record, args.executor, viz=not args.no_viz)
     if bag is None:
         return 0
     from mm_control import analysis
@@ -169,6 +189,10 @@ def run_one(spec: ScenarioSpec, out_dir: Path, args: argparse.Namespace) -> int:
 
         plots = make_plots(run, out_dir / "plots")
         print(f"plots: {len(plots)} PNG files in {out_dir / 'plots'}")
+    if args.animate:
+        from mm_control.analysis.animation import animate
+
+        print(f"animation: {animate(run, out_dir / 'plots' / 'animation.gif')}")
     print(f"bag: {bag}")
     return 0
 
@@ -291,6 +315,11 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_goal(argv[1:])
     if argv and argv[0] == "sweep":
         return cmd_sweep(argv[1:])
+    if argv and argv[0] in ("urdf", "animate", "view"):
+        from mm_control.viewer import command
+
+        mains = {"urdf": command.urdf_main, "animate": command.animate_main}
+        return mains.get(argv[0], command.view_main)(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
@@ -308,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
+    run.add_argument("--no-viz", action="store_true", help="no mm_viz (3-D scene) in the bag")
+    run.add_argument("--animate", action="store_true", help="also write plots/animation.gif")
     for name, text in VERB_HELP.items():
         sub.add_parser(name, help=text)
     args = ap.parse_args(argv)

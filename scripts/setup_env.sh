@@ -22,11 +22,12 @@ if [ ! -x "$VENV/bin/python" ]; then
   fi
 fi
 "$VENV/bin/python" -m pip install -q --upgrade pip 2>/dev/null || true
-# ray: the sweep engine's optional backend, installed here so its test runs (and CI) too
-extras="test,ray"
+# ray: the sweep engine's optional backend; viz: the Foxglove server (mm_arm view): installed here
+# so their tests run (and CI) too
+extras="test,ray,viz"
 if ! "$VENV/bin/python" -c "import rclpy" 2>/dev/null; then
   echo "[setup] no rclpy: installing the ROS 2 wheels into $VENV"
-  extras="test,ray,ros-wheels"
+  extras="test,ray,viz,ros-wheels"
 fi
 "$VENV/bin/python" -m pip install -q -e ".[$extras]"
 "$VENV/bin/python" -c "import rclpy, sensor_msgs.msg, std_msgs.msg"

@@ -23,6 +23,7 @@ PACKAGES = ("mm_msgs_py", "mm_sim", "mm_control")
 ROOMS: dict[str, int] = {
     "mm_msgs_py": 0,  # contract
     "mm_sim.model": 1,  # model
+    "mm_sim.viz": 1,  # the 3-D scene's geometry and URDF (beside the model)
     "mm_control.laws": 2,  # laws
     "mm_sim.node": 3,  # nodes
     "mm_control.nodes": 3,
@@ -31,6 +32,7 @@ ROOMS: dict[str, int] = {
     "mm_control.bags": 6,  # bags
     "mm_control.analysis": 7,  # analysis
     "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
+    "mm_control.viewer": 8,  # seeing the arm: mm_arm urdf / animate / view
     "mm_control.score": 9,  # score (controllers ranked on a suite; its fault cases in the graph)
     "mm_control.cli": 10,  # cli
     # the package roots only hold a docstring: they are below everything
@@ -39,6 +41,7 @@ ROOMS: dict[str, int] = {
 }
 ROS_FREE = (
     "mm_sim.model",
+    "mm_sim.viz",
     "mm_control.laws",
     "mm_control.analysis",
     "mm_control.design",
@@ -48,6 +51,9 @@ ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajec
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
 ROS_FREE_MODULES = (
     "mm_msgs_py.topics",
+    "mm_msgs_py.marker_cdr",
+    "mm_control.viewer.command",
+    "mm_control.viewer.snapshot",
     "mm_msgs_py.units",
     "mm_msgs_py.validation",
     "mm_msgs_py.metrics",
