@@ -6,8 +6,10 @@ In one run, alternating (so machine noise hits both alike): the full lockstep gr
 planner + 2 controllers, either executor, default controller, pick-and-place start) without
 and with ``mm_recorder`` in the same executor. Prints wall times, the overhead ratio (target:
 recording adds at most 30 %), the recorder's throughput (messages written per wall second with
-the full graph running), and the analysis time per million messages of the recorded bag
-(``mm_control.analysis.load_run`` + ``analyze``).
+the full graph running), the bag writer's own cost (``BagWriter``, the recorded bag's messages
+written again in the recorder's batches, ROS-free: CPU per message; in a lockstep graph it runs
+in a writer process of its own, on the other core) and the analysis time per million messages
+of the recorded bag (``mm_control.analysis.load_run`` + ``analyze``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from rclpy.parameter import Parameter
 
 from mm_control import analysis
 from mm_control.bags.recorder_node import RecorderNode
+from mm_control.bags.writer import BagWriter
 from mm_control.runs.graph import LockstepGraph
 from mm_control.runs.scenarios import pick_and_place
 
@@ -50,6 +53,24 @@ def run(seconds: float, bag: Path | None, tag: str, executor: str) -> tuple[floa
     return graph.lockstep_wall_time, written
 
 
+def writer_cost(bag: Path, out: Path, batch: int = 80) -> float:
+    """CPU seconds per message of ``BagWriter`` writing ``bag``'s messages again (in log-time
+    order, ``batch`` at a time: a 10 ms poll of the 1 kHz graph)."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        conns = {c.topic: c.msgtype for c in reader.connections}
+        messages = [(t, c.topic, bytes(d)) for c, t, d in reader.messages()]
+    writer = BagWriter(out)
+    for topic, msgtype in conns.items():
+        writer.add_topic(topic, msgtype)
+    t0 = time.process_time()  # (the topics' definitions generated: not per message)
+    for i in range(0, len(messages), batch):
+        writer.write_many(messages[i : i + batch])
+    writer.close()
+    return (time.process_time() - t0) / len(messages)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=6.0, help="plant time per run [s]")
@@ -68,6 +89,7 @@ def main() -> int:
             bags.append(bag)
     finally:
         rclpy.try_shutdown()
+    per_message = min(writer_cost(bags[-1], tmp / f"again{i}") for i in range(3))
     t0 = time.perf_counter()
     run_data = analysis.load_run(bags[-1])
     analysis.analyze(run_data)
@@ -87,6 +109,10 @@ def main() -> int:
     print(
         f"  recorder          {written} messages, {written / best_rec:8.0f} msg/s written "
         "with the full graph running"
+    )
+    print(
+        f"  bag writer alone  {per_message * 1e6:7.2f} us CPU a message = "
+        f"{1 / per_message:8.0f} msg/s of one core"
     )
     print(
         f"  analysis          {t_analysis:7.3f} s for {written} messages = "

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from bag_helpers import check_bag_metadata
 from rclpy.qos import QoSProfile
 from rosbags.highlevel import AnyReader
 
@@ -68,14 +69,17 @@ def _record(sink: BagSink | SinkProcess, use_sim_time: bool, one_by_one: bool) -
 
 @pytest.mark.parametrize("use_sim_time", [True, False], ids=["sim_time", "wall_clock"])
 def test_the_writer_process_writes_the_bytes_the_recorders_process_writes(tmp_path, use_sim_time):
-    here = BagSink(tmp_path / "here" / "bag", use_sim_time=use_sim_time, chunk_bytes=4096)
+    # chunks by size only: a chunk_period flush would cut where the wall clock says
+    size_only = {"chunk_bytes": 4096, "chunk_period": 1e9}
+    here = BagSink(tmp_path / "here" / "bag", use_sim_time=use_sim_time, **size_only)
     counts_here = _record(here, use_sim_time, one_by_one=False)
-    there = SinkProcess(tmp_path / "there" / "bag", use_sim_time=use_sim_time, chunk_bytes=4096)
+    there = SinkProcess(tmp_path / "there" / "bag", use_sim_time=use_sim_time, **size_only)
     counts_there = _record(there, use_sim_time, one_by_one=False)
 
     assert counts_there == counts_here
     assert counts_here["messages"] == 3 * 400 + 400 // 7 + 1  # (every 7th /clock recorded)
     assert counts_here["chunks"] > 1
+    check_bag_metadata(tmp_path / "here" / "bag")
     assert there.message_count == counts_here["messages"]  # (after close: the final counts)
     for name in ("bag.mcap", "metadata.yaml"):
         assert (tmp_path / "there" / "bag" / name).read_bytes() == (
@@ -89,7 +93,7 @@ def test_the_writer_process_writes_the_bytes_the_recorders_process_writes(tmp_pa
     if use_sim_time:  # log time = the last /clock before the message
         assert log_times[-1] == 399 * MS
     else:  # the recorder's own process writes each message as it comes: the same messages
-        one_by_one = BagSink(tmp_path / "one" / "bag", use_sim_time=False, chunk_bytes=4096)
+        one_by_one = BagSink(tmp_path / "one" / "bag", use_sim_time=False, **size_only)
         assert _record(one_by_one, False, one_by_one=True) == counts_here
         with AnyReader([tmp_path / "one" / "bag"]) as reader:
             assert [(c.topic, t, d) for c, t, d in reader.messages()] == messages

@@ -7,8 +7,9 @@ footer) and without ``metadata.yaml``; the chunk it was filling is lost, and the
 on disk may be cut short. ``repair_bag`` reads the file record by record (the ``mcap``
 library's record parsers; a chunk or record cut short ends the scan), keeps every complete
 chunk's schemas, channels (with their offered QoS profiles) and messages in file order, and
-writes a new bag of the same name through rosbags (``mm_control.bags.writer.BagWriter``): a valid
-indexed ``.mcap`` plus ``metadata.yaml``. The damaged file is kept as
+writes a new bag of the same name with ``mm_control.bags.writer.BagWriter``: a valid indexed
+``.mcap`` plus a ``metadata.yaml`` of what was recovered (its first and last log time, counts,
+QoS: ``mm_control.bags.metadata``). The damaged file is kept as
 ``<name>.mcap.damaged`` (and a stale ``metadata.yaml`` as ``metadata.yaml.damaged``) unless
 ``keep_backup=False``. A bag that is already complete (footer, summary and a ``metadata.yaml``
 whose message count matches it) is left alone unless ``force=True``.
