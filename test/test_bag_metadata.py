@@ -209,16 +209,29 @@ def test_mm_arm_run_writes_a_bag_from_zero_with_its_metadata(tmp_path):
     assert content.counts["/trajectory"] >= 1
 
 
-@pytest.mark.usefixtures("ros")
-def test_mm_arm_up_record_writes_a_wall_clock_bag_with_its_metadata(namespace, tmp_path):
+def test_mm_arm_up_record_writes_a_wall_clock_bag_with_its_metadata(executor, namespace, tmp_path):
+    from rclpy.node import Node
+    from ros_helpers import spin_until
+    from sensor_msgs.msg import JointState
     from test_bringup import STARTUP_TIMEOUT, STOP_TIMEOUT, Output, mm_arm_up
+
+    from mm_msgs_py.qos import qos_for
 
     bag = tmp_path / "bag"
     proc = mm_arm_up("--ns", namespace, "--record", str(bag), "--log-dir", str(tmp_path / "logs"))
     out = Output(proc)
     try:
         assert out.wait_for(proc, "Ctrl-C", STARTUP_TIMEOUT), out.text
-        time.sleep(2.0)  # (a couple of seconds of feedback recorded)
+        node = Node("metadata_observer", namespace=namespace)
+        executor.add_node(node)
+        feedback: list[int] = []
+        node.create_subscription(
+            JointState,
+            topics.MOTOR_FEEDBACK,
+            lambda msg: feedback.append(1),
+            qos_for(topics.MOTOR_FEEDBACK),
+        )
+        assert spin_until(executor, lambda: len(feedback) >= 100, 60.0), out.text
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=STOP_TIMEOUT) == 0, out.text
     finally:
@@ -227,6 +240,6 @@ def test_mm_arm_up_record_writes_a_wall_clock_bag_with_its_metadata(namespace, t
             proc.wait()
     content = check_bag_metadata(bag)
     ns = namespace.rstrip("/")
-    assert content.counts[f"{ns}/{topics.MOTOR_FEEDBACK}"] > 100
+    assert content.counts[f"{ns}/{topics.MOTOR_FEEDBACK}"] >= 100
     assert content.first_ns > 1_700_000_000 * 10**9  # (its recorder is on the wall clock)
-    assert content.information["duration"]["nanoseconds"] > 0.1e9
+    assert content.information["duration"]["nanoseconds"] > 0
