@@ -15,7 +15,9 @@ of the recorded bag (``mm_control.analysis.load_run`` + ``analyze``).
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -53,9 +55,11 @@ def run(seconds: float, bag: Path | None, tag: str, executor: str) -> tuple[floa
     return graph.lockstep_wall_time, written
 
 
-def writer_cost(bag: Path, out: Path, batch: int = 80) -> float:
-    """CPU seconds per message of ``BagWriter`` writing ``bag``'s messages again (in log-time
-    order, ``batch`` at a time: a 10 ms poll of the 1 kHz graph)."""
+def writer_cost(bag: Path, out: Path, batch: int = 80) -> tuple[float, float, float]:
+    """``BagWriter`` writing ``bag``'s messages again (in log-time order, ``batch`` at a time:
+    a 10 ms poll of the 1 kHz graph): CPU seconds per message (the whole process, its file
+    thread too), and the median CPU time of the caller's thread for a batch that closes a
+    chunk and for one that does not."""
     from rosbags.highlevel import AnyReader
 
     with AnyReader([bag]) as reader:
@@ -64,11 +68,16 @@ def writer_cost(bag: Path, out: Path, batch: int = 80) -> float:
     writer = BagWriter(out)
     for topic, msgtype in conns.items():
         writer.add_topic(topic, msgtype)
+    closing: list[float] = []
+    other: list[float] = []
     t0 = time.process_time()  # (the topics' definitions generated: not per message)
     for i in range(0, len(messages), batch):
+        chunks, b0 = writer.chunks_written, time.thread_time()
         writer.write_many(messages[i : i + batch])
+        (closing if writer.chunks_written != chunks else other).append(time.thread_time() - b0)
     writer.close()
-    return (time.process_time() - t0) / len(messages)
+    per_message = (time.process_time() - t0) / len(messages)
+    return per_message, statistics.median(closing or [math.nan]), statistics.median(other)
 
 
 def main() -> int:
@@ -89,7 +98,7 @@ def main() -> int:
             bags.append(bag)
     finally:
         rclpy.try_shutdown()
-    per_message = min(writer_cost(bags[-1], tmp / f"again{i}") for i in range(3))
+    per_message, closing, other = min(writer_cost(bags[-1], tmp / f"again{i}") for i in range(3))
     t0 = time.perf_counter()
     run_data = analysis.load_run(bags[-1])
     analysis.analyze(run_data)
@@ -112,7 +121,8 @@ def main() -> int:
     )
     print(
         f"  bag writer alone  {per_message * 1e6:7.2f} us CPU a message = "
-        f"{1 / per_message:8.0f} msg/s of one core"
+        f"{1 / per_message:8.0f} msg/s of one core; a batch of 80 {other * 1e3:.2f} ms, "
+        f"one that closes a chunk {closing * 1e3:.2f} ms (median, CPU)"
     )
     print(
         f"  analysis          {t_analysis:7.3f} s for {written} messages = "
