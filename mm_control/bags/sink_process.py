@@ -4,10 +4,11 @@
 Why. A recorder that shares its process with the graph (``mm_stack``, ``LockstepGraph``,
 ``mm_arm run``) would spend ~60 us of every 1 ms sample giving eight messages their log times
 and writing them through the ``mcap`` writer (~7 us a message: ``bench/bench_recording.py``), on
-the graph's one interpreter (the GIL: a thread would not run beside it). rosbag2 hands its messages to a writer thread of its own for the same reason. Here
-the recorder sends each poll's batch, pickled (~0.4 us a message), through a pipe to a writer
-process on the other core, which does the rest (``mm_control.bags.sink.BagSink``): the bag's
-bytes are the same as when the recorder writes it itself.
+the graph's one interpreter (the GIL: a thread would not run beside it). rosbag2 hands its
+messages to a writer thread of its own for the same reason. Here the recorder sends each
+poll's batch, pickled (~0.4 us a message), through a pipe to a writer process on the other
+core, which does the rest (``mm_control.bags.sink.BagSink``): the bag's bytes are the same as
+when the recorder writes it itself.
 
 Protocol: frames of a 4-byte little-endian length and a pickle, one way each. To the writer:
 ``("open", path, use_sim_time, options)`` first, then ``("declare", topic,
