@@ -26,7 +26,7 @@ setup(
         "scipy",
         "PyYAML",
         "rosbags>=0.11.9,<0.12",
-        "mcap>=1.2",
+        "mcap>=1.6,<2",  # Writer.flush (a chunk on time), tested with 1.6.0
         "mcap-ros2-support>=0.5",
         "matplotlib>=3.7",
         "control>=0.10",
