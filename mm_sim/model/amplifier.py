@@ -64,6 +64,8 @@ class HBridge:
         # the thermal budget: I_th^2 relaxes to the period's mean I^2 with e^{-T/tau_th}
         tau = params.thermal_time_constant
         self._thermal_decay = math.exp(-period / tau) if tau > 0.0 else None
+        # (without a thermal budget I_th^2 stays 0: mean_square * 0 per period)
+        self._decay = self._thermal_decay if tau > 0.0 else 1.0
         self._thermal_square = 0.0  # I_th^2 [A^2]
         self._rated_square = params.continuous_current**2
         self._reset_square = params.thermal_reset_level * self._rated_square
@@ -120,14 +122,13 @@ class HBridge:
         current inside it [s], the integral of I^2 over it [A^2 s], whether it was held at
         the limit for part of it, and whether |I| ends it above the continuous current; then
         update the budgets and the limit in force for the next period."""
-        decay = self._thermal_decay
-        if decay is not None:
-            mean_square = square_integral * self._per_period
-            self._thermal_square = mean_square + (self._thermal_square - mean_square) * decay
+        # I_th^2 relaxes to the period's mean I^2 (decay 1 without a thermal budget: stays 0)
+        mean_square = square_integral * self._per_period
+        self._thermal_square = mean_square + (self._thermal_square - mean_square) * self._decay
         if peak <= self._quiet_current and self._settled and not limited:
             # the common case: a full surge budget, no thermal hold, at most the continuous
-            # current (so the thermal estimate cannot have reached its rating either)
-            self.status.time_above_continuous = 0.0
+            # current (so the thermal estimate cannot have reached its rating either), and
+            # no run above the continuous current to end
             return
         s, h = self.status, self.period
         if peak > self._trip_current:

@@ -141,6 +141,7 @@ class JointPlant:
         )
         self._limiter = CurrentLimiter(params, self._integrator)
         self._continuous = params.amplifier.continuous_current
+        self._continuous_square = self._continuous**2
         # the last period's peak |I| and time above the continuous current (micro, macro)
         self._period_books = (0.0, 0.0, 0.0, 0.0)
         self._end_currents = (0.0, 0.0)
@@ -205,10 +206,8 @@ class JointPlant:
         v_m = micro_amp.command(v_micro)
         v_M = macro_amp.command(v_macro)
         lim_m, lim_M = micro_amp.status.current_limit, macro_amp.status.current_limit
-        tripped = micro_amp.status.tripped or macro_amp.status.tripped
-        limiter = self._limiter
-        x = None
-        if not (self._any_locked or tripped):
+        fast = not (self._any_locked or micro_amp.status.tripped or macro_amp.status.tripped)
+        if fast:
             x = self._integrator.step(x0, v_m, v_M, h)
             # the currents at both ends (inductive) and the quasi-static ones, V - k_b w over
             # R, the inductive current tends to: far from both limits, the step is the period
@@ -220,7 +219,7 @@ class JointPlant:
             else:
                 i0_m, i0_M, i_m, i_M = q0_m, q0_M, q1_m, q1_M
             near_m, near_M = NEAR_SQUARE * lim_m * lim_m, NEAR_SQUARE * lim_M * lim_M
-            if (  # (squares: a product costs less than a call of abs)
+            fast = (  # (squares: a product costs less than a call of abs)
                 q0_m * q0_m < near_m
                 and q1_m * q1_m < near_m
                 and i0_m * i0_m < near_m
@@ -229,38 +228,26 @@ class JointPlant:
                 and q1_M * q1_M < near_M
                 and i0_M * i0_M < near_M
                 and i_M * i_M < near_M
-            ):
-                # booked from the currents at its ends, linear in between
-                cont = self._continuous
-                peak_m, peak_M = max(abs(i0_m), abs(i_m)), max(abs(i0_M), abs(i_M))
-                above_m = h * time_share_above(i0_m, i_m, cont) if peak_m > cont else 0.0
-                above_M = h * time_share_above(i0_M, i_M, cont) if peak_M > cont else 0.0
-                micro_amp.end_period(
-                    peak_m, above_m, 0.5 * h * (i0_m * i0_m + i_m * i_m), False, abs(i_m) > cont
-                )
-                macro_amp.end_period(
-                    peak_M, above_M, 0.5 * h * (i0_M * i0_M + i_M * i_M), False, abs(i_M) > cont
-                )
-                self._period_books = (peak_m, peak_M, above_m, above_M)
-                self._end_currents = (i_m, i_M)
-                books = None
-            else:
-                x, books = limiter.resolved_period(
-                    x0, (v_m, v_M), (lim_m, lim_M), (False, False), free_step=x
-                )
-        elif self._any_locked:
-            x, books = self._step_locked(x0, (v_m, v_M), (lim_m, lim_M))
+            )
         else:
-            trips = (micro_amp.status.tripped, macro_amp.status.tripped)
-            x, books = limiter.resolved_period(x0, (v_m, v_M), (lim_m, lim_M), trips)
-        if books is not None:
-            micro, macro = books
-            self._book_period(micro, macro)
-            v_m, v_M = micro.applied, macro.applied
-            sense_m, sense_M = micro.end_voltage, macro.end_voltage
-        else:
+            x = None
+        if fast:
+            # booked from the currents at its ends, linear in between (squares again)
+            cont, cont2 = self._continuous, self._continuous_square
+            s0_m, s1_m, s0_M, s1_M = i0_m * i0_m, i_m * i_m, i0_M * i0_M, i_M * i_M
+            peak_m = abs(i0_m) if s0_m > s1_m else abs(i_m)
+            peak_M = abs(i0_M) if s0_M > s1_M else abs(i_M)
+            above_m = h * time_share_above(i0_m, i_m, cont) if peak_m > cont else 0.0
+            above_M = h * time_share_above(i0_M, i_M, cont) if peak_M > cont else 0.0
+            half_h = 0.5 * h
+            micro_amp.end_period(peak_m, above_m, half_h * (s0_m + s1_m), False, s1_m > cont2)
+            macro_amp.end_period(peak_M, above_M, half_h * (s0_M + s1_M), False, s1_M > cont2)
+            self._period_books = (peak_m, peak_M, above_m, above_M)
+            self._end_currents = (i_m, i_M)
             sense_m, sense_M = v_m, v_M
-        i_m, i_M = self._end_currents
+        else:  # near a limit, a seized rotor or a tripped bridge: the limiter's period
+            x, v_m, v_M, sense_m, sense_M = self._limited_period(x0, x, v_m, v_M, lim_m, lim_M)
+            i_m, i_M = self._end_currents
         self._x = x
         self._applied = (v_m, v_M)
         self._commanded = (v_micro, v_macro)
@@ -275,6 +262,28 @@ class JointPlant:
         self.feedback = self._sensors.sample(
             self.step_index * self.period_ns, x[BETA], x[THETA], sense_m, sense_M, i_m, i_M
         )
+
+    def _limited_period(
+        self,
+        x0: list[float],
+        free_step: list[float] | None,
+        v_m: float,
+        v_M: float,
+        lim_m: float,
+        lim_M: float,
+    ) -> tuple[list[float], float, float, float, float]:
+        """A period the limiter resolves (``free_step``: its single step, if there is one):
+        the state, the mean applied voltages and the terminal voltages at its end."""
+        micro_amp, macro_amp = self.micro_amplifier, self.macro_amplifier
+        limits, limiter = (lim_m, lim_M), self._limiter
+        if self._any_locked:
+            x, books = self._step_locked(x0, (v_m, v_M), limits)
+        else:
+            trips = (micro_amp.status.tripped, macro_amp.status.tripped)
+            x, books = limiter.resolved_period(x0, (v_m, v_M), limits, trips, free_step=free_step)
+        micro, macro = books
+        self._book_period(micro, macro)
+        return x, micro.applied, macro.applied, micro.end_voltage, macro.end_voltage
 
     def _book_period(self, micro: MotorPeriod, macro: MotorPeriod) -> None:
         """Book a period the limiter resolved."""
