@@ -7,6 +7,7 @@
     mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
     mm_arm linear [--model M] [--electrical E] [--mass KG] [--angle DEG] [--nut M|balance] ...
     mm_arm sweep SWEEP.yaml [-o OUT] [-j N] [--backend process|ray] [--address ADDR] [--resume]
+    mm_arm identify BAG [BAG ...] [--fit NAME,...] [--fix NAME=VALUE] [--segment T0:T1] ...
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -14,7 +15,8 @@ time, with a progress line (plant time / end time, real-time factor); then print
 summary and writes the bag (OUT_DIR/bag) and the plots (OUT_DIR/plots). ``--realtime`` runs the
 same nodes as separate processes on the wall clock instead. ``up`` starts the graph as separate
 processes and keeps it running until Ctrl-C (``mm_control.runs.bringup``). ``sweep`` runs
-many cases of a scenario in the ROS-free closed loop (``mm_control.sweeps``).
+many cases of a scenario in the ROS-free closed loop (``mm_control.sweeps``). ``identify``
+fits the twin's physics to bags (``mm_control.identification``).
 
 cli: the top room; it may import every other one, and none imports it.
 """
@@ -253,6 +255,12 @@ def cmd_sweep(argv: list[str]) -> int:
     return sweep_main(argv)
 
 
+def cmd_identify(argv: list[str]) -> int:
+    from mm_control.identification.command import main as identify_main
+
+    return identify_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "up":
@@ -261,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_linear(argv[1:])
     if argv and argv[0] == "sweep":
         return cmd_sweep(argv[1:])
+    if argv and argv[0] == "identify":
+        return cmd_identify(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]
@@ -274,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--no-record", action="store_true", help="do not record a bag")
     run.add_argument("--no-plots", action="store_true", help="no PNG plots")
     run.add_argument("--executor", default="events", choices=("events", "single"))
-    for name in ("analyze", "compare", "repair", "up", "linear", "sweep"):
+    for name in ("analyze", "compare", "repair", "up", "linear", "sweep", "identify"):
         sub.add_parser(name, help=f"see 'mm_arm {name} --help'")
     args = ap.parse_args(argv)
     return cmd_run(args)

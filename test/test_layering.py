@@ -1,5 +1,5 @@
 """The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- design <-
-bags <- analysis <- sweeps <- cli, and the ROS-free rooms never import ROS.
+bags <- analysis <- sweeps <- identification <- cli, and the ROS-free rooms never import ROS.
 
 Every import statement of every module counts, also those inside functions (a lazy import is
 still a dependency). A second check imports each ROS-free module in a fresh interpreter and
@@ -31,7 +31,8 @@ ROOMS: dict[str, int] = {
     "mm_control.bags": 6,  # bags
     "mm_control.analysis": 7,  # analysis
     "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
-    "mm_control.cli": 9,  # cli
+    "mm_control.identification": 9,  # identification (reads bags, simulates, uses sweeps)
+    "mm_control.cli": 10,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,
     "mm_control": -1,
@@ -42,6 +43,7 @@ ROS_FREE = (
     "mm_control.analysis",
     "mm_control.design",
     "mm_control.sweeps",
+    "mm_control.identification",
 )
 ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajectory_msgs")
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too

@@ -95,6 +95,12 @@ class ProcessBackend:
         if preload and self._context.get_start_method() == "forkserver":
             self._context.set_forkserver_preload(list(preload))
 
+    def executor(self) -> ProcessPoolExecutor:
+        """A pool of this backend's workers kept for many short rounds of tasks (the caller
+        shuts it down): identification's Jacobians, where a pool per round would pay its start
+        every round."""
+        return self._pool()
+
     def _pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
             self.workers, mp_context=self._context, initializer=_ignore_sigint

@@ -1,0 +1,330 @@
+"""The fit: bounded least squares on the weighted output error, and its uncertainty.
+
+    fit_problem(problem, mapper, workers) -> FitResult
+
+``scipy.optimize.least_squares`` (trust-region reflective, bounds on the scaled variables of
+``parameters``) with a Jacobian of our own: forward differences, one twin run of every window
+per fitted parameter, and the four local variables of all windows in four runs (windows are
+independent: each window's local variables touch only its own residuals). Those runs are the
+cost of the fit, and they are independent: ``mapper`` runs them on the sweeps' process pool.
+
+Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n variables):
+
+    s^2 = |r|^2 / (m - n)            residual variance (1 if the model and noise are right)
+    C   = s^2 (J^T J)^{-1}           covariance of z (the local variables included, so the
+                                     globals' block is their marginal covariance)
+
+then each parameter's standard error (first order through its scaling) and the correlations
+of the globals. A parameter whose standard error exceeds its value, or whose variable has no
+direction in J (singular), is reported as not identifiable from the data; a pair correlated
+above 0.95 is named.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import least_squares
+
+from mm_control.identification.parameters import FD_STEP
+from mm_control.identification.problem import LOCAL_STEP, Mapper, Problem
+
+CORRELATION_WARNING = 0.95
+HAC_LAGS = 30  # samples: the residuals' correlation time the robust covariance allows
+MAX_NFEV = 30
+LOCAL_NFEV = 10  # the initial states' stage
+# stop when an iteration lowers the cost by less than this fraction: at the optimum the cost
+# is about half the residual count, so 1e-4 is a change of chi^2 of order 1 (a tenth of a
+# standard error in the parameters): further iterations would buy nothing the data can tell
+FTOL = 1e-4
+
+
+@dataclass
+class FitResult:
+    z: np.ndarray
+    values: dict[str, float]
+    std: dict[str, float]
+    correlation: np.ndarray
+    labels: list[str]
+    cost: float  # 1/2 |r|^2
+    rows: int
+    residual_variance: float
+    rms_counts: tuple[float, float]  # counts, micro / macro, unweighted
+    rms_current: tuple[float, float]  # A
+    iterations: int
+    evaluations: int
+    status: str
+    warnings: list[str] = field(default_factory=list)
+    timing: dict[str, float] = field(default_factory=dict)
+    at_bound: list[str] = field(default_factory=list)
+
+
+class Evaluator:
+    """fun and jac for least_squares over the free variables (the others held at ``z_full``),
+    sharing the twin runs (the Jacobian's base point is the last residual evaluation) and
+    booking where the time goes."""
+
+    def __init__(self, problem: Problem, mapper: Mapper, workers: int) -> None:
+        self.p, self.map, self.workers = problem, mapper, workers
+        self.last_z: np.ndarray | None = None
+        self.last_r: np.ndarray | None = None
+        self.nfev = self.njev = 0
+        self.time_fun = self.time_jac = 0.0
+        self.lo, self.hi = problem.bounds()
+        self.z_full = problem.z0()
+        self.free_globals = list(range(problem.n_global))
+
+    def full(self, x: np.ndarray) -> np.ndarray:
+        z = self.z_full.copy()
+        g = self.p.n_global
+        z[self.free_globals] = x[: len(self.free_globals)]
+        z[g:] = x[len(self.free_globals) :]
+        return z
+
+    def free(self, z: np.ndarray) -> np.ndarray:
+        return np.concatenate([z[self.free_globals], z[self.p.n_global :]])
+
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        if self.last_z is not None and np.array_equal(z, self.last_z):
+            return self.last_r
+        t = time.perf_counter()
+        preds = self.p.predictions([z], self.map, self.workers)[0]
+        self.last_z, self.last_r = z.copy(), self.p.residuals(preds)
+        self.nfev += 1
+        self.time_fun += time.perf_counter() - t
+        return self.last_r
+
+    def fun(self, x: np.ndarray) -> np.ndarray:
+        return self.residual(self.full(x))
+
+    def jacobian(self, z: np.ndarray, globals_: list[int]) -> np.ndarray:
+        """d r / d z at z: the columns of ``globals_`` and of all local variables."""
+        r0 = self.residual(z)
+        t = time.perf_counter()
+        p = self.p
+        zs, steps = [], []
+        for j in globals_:
+            h = FD_STEP if z[j] + FD_STEP <= self.hi[j] else -FD_STEP
+            zj = z.copy()
+            zj[j] += h
+            zs.append(zj)
+            steps.append(h)
+        for g in range(4):
+            zg = z.copy()
+            zg[p.n_global + g :: 4] += LOCAL_STEP
+            zs.append(zg)
+        preds = p.predictions(zs, self.map, self.workers)
+        m, k = len(r0), len(globals_)
+        dense = np.empty((m, k))
+        for c, h in enumerate(steps):
+            dense[:, c] = (p.residuals(preds[c]) - r0) / h
+        local = np.empty((m, 4))
+        for g in range(4):
+            local[:, g] = (p.residuals(preds[k + g]) - r0) / LOCAL_STEP
+        # sparse: every row has the globals' columns and its own window's four locals
+        rows = np.repeat(np.arange(m), k + 4)
+        window_cols = k + 4 * p.window_of_row()[:, None] + np.arange(4)[None, :]
+        cols = np.hstack([np.broadcast_to(np.arange(k), (m, k)), window_cols]).ravel()
+        data = np.hstack([dense, local]).ravel()
+        J = sparse.csr_matrix((data, (rows, cols)), shape=(m, k + p.n_local))
+        self.last_parts = dense, local
+        self.njev += 1
+        self.time_jac += time.perf_counter() - t
+        return J
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        return self.jacobian(self.full(x), self.free_globals)
+
+    def solve(self, free_globals: list[int], max_nfev: int, verbose: int) -> Any:
+        """least_squares over ``free_globals`` and the locals, from ``z_full``; keeps the
+        optimum in ``z_full``."""
+        self.free_globals = free_globals
+        lo, hi = self.free(self.lo), self.free(self.hi)
+        x0 = np.clip(self.free(self.z_full), lo + 1e-9, hi - 1e-9)
+        sol = least_squares(
+            self.fun,
+            x0,
+            jac=self.jac,
+            bounds=(lo, hi),
+            method="trf",
+            tr_solver="lsmr",
+            x_scale=1.0,
+            max_nfev=max_nfev,
+            ftol=FTOL,
+            xtol=1e-8,
+            gtol=1e-8,
+            verbose=verbose,
+        )
+        self.z_full = self.full(sol.x)
+        return sol
+
+
+def fit_problem(
+    problem: Problem,
+    mapper: Mapper,
+    workers: int,
+    max_nfev: int = MAX_NFEV,
+    verbose: int = 0,
+    local_nfev: int = LOCAL_NFEV,
+) -> FitResult:
+    """Fit ``problem`` from its initial values (see the module docstring): first the windows'
+    initial states alone at the initial parameters (a Jacobian costs four twin runs), then
+    everything."""
+    ev = Evaluator(problem, mapper, workers)
+    t0 = time.perf_counter()
+    ev.solve([], local_nfev, verbose)
+    t1 = time.perf_counter()
+    sol = ev.solve(list(range(problem.n_global)), max_nfev, verbose)
+    elapsed = time.perf_counter() - t0
+    z = ev.z_full
+    J = ev.jacobian(z, list(range(problem.n_global)))  # at the optimum (cached base run)
+    result = uncertainty(problem, z, ev.residual(z), J, ev.last_parts)
+    result.iterations, result.evaluations = ev.njev, ev.nfev
+    result.status = sol.message
+    result.timing = {
+        "fit_s": elapsed,
+        "initial_states_s": t1 - t0,
+        "residual_runs_s": ev.time_fun,
+        "jacobian_runs_s": ev.time_jac,
+        "jacobians": ev.njev,
+        "residual_evaluations": ev.nfev,
+        "simulated_s_per_evaluation": problem.duration,
+        "twin_cpu_s": problem.twin_cpu_s,
+    }
+    return result
+
+
+def robust_covariance(
+    problem: Problem, r: np.ndarray, dense: np.ndarray, local: np.ndarray
+) -> np.ndarray:
+    """The globals' covariance robust to serially correlated residuals (Newey-West).
+
+    The global columns are first made orthogonal to each window's four local columns (the
+    Schur complement: what is left is what the locals cannot absorb), J~; then
+
+        C = A^-1 S A^-1,   A = J~^T J~,   S = sum_l w_l sum_t (g_t g_{t-l}^T + g_{t-l} g_t^T)/..
+
+    with g_t = J~_t^T r_t summed over the channels of sample t, Bartlett weights
+    w_l = 1 - l/(L+1) up to L = ``HAC_LAGS`` samples, within windows. For white residuals it
+    is s^2 A^-1; quantised counts of a slow motor are not white (the floor's error changes
+    slowly), and then it is the honest one."""
+    windows = problem.window_of_row()
+    tilde = dense.copy()
+    for w in range(len(problem.windows)):
+        rows = slice(problem.offsets[w], problem.offsets[w + 1])
+        L = local[rows]
+        tilde[rows] -= L @ np.linalg.lstsq(L, dense[rows], rcond=None)[0]
+    A = tilde.T @ tilde
+    samples = problem.sample_of_row()
+    n_samples = samples[-1] + 1
+    g = np.zeros((n_samples, dense.shape[1]))
+    np.add.at(g, samples, tilde * r[:, None])
+    sample_window = np.zeros(n_samples, int)
+    sample_window[samples] = windows
+    S = g.T @ g
+    for lag in range(1, HAC_LAGS + 1):
+        same = sample_window[lag:] == sample_window[:-lag]
+        gamma = (g[lag:][same]).T @ g[:-lag][same]
+        S += (1.0 - lag / (HAC_LAGS + 1)) * (gamma + gamma.T)
+    A_inv = np.linalg.pinv(A, rcond=1e-12)
+    return A_inv @ S @ A_inv
+
+
+def uncertainty(
+    problem: Problem,
+    z: np.ndarray,
+    r: np.ndarray,
+    J: Any,
+    parts: tuple[np.ndarray, np.ndarray] | None = None,
+) -> FitResult:
+    """Values, standard errors, correlations and warnings at ``z`` (module docstring)."""
+    m, n = J.shape
+    dof = max(m - n, 1)
+    s2 = float(r @ r) / dof
+    normal = (J.T @ J).toarray() if sparse.issparse(J) else J.T @ J
+    # scaled to unit diagonal, so that "singular" means a direction the data cannot see
+    d = np.sqrt(np.clip(np.diag(normal), 1e-300, None))
+    eigval, eigvec = np.linalg.eigh(normal / np.outer(d, d))
+    keep = eigval > eigval.max() * 1e-10
+    inv = ((eigvec[:, keep] / eigval[keep]) @ eigvec[:, keep].T) / np.outer(d, d)
+    cov = s2 * inv
+    g = problem.n_global
+    cov_g = cov[:g, :g]
+    if parts is not None:  # the larger of the two: never more confident than s^2 (J^T J)^-1
+        robust = robust_covariance(problem, r, *parts)
+        scale = np.sqrt(np.clip(np.diag(robust), 0, None) / np.clip(np.diag(cov_g), 1e-300, None))
+        scale = np.maximum(scale, 1.0)
+        cov_g = cov_g * np.outer(scale, scale)
+    # a global (almost) only in the directions the data cannot see
+    seen = np.sum(eigvec[:g][:, keep] ** 2, axis=1)
+    z_std = np.sqrt(np.clip(np.diag(cov_g), 0.0, None))
+    d = np.where(z_std > 0, z_std, 1.0)
+    corr = cov_g / np.outer(d, d)
+    np.fill_diagonal(corr, 1.0)
+    labels = [p.label for p in problem.params]
+    values = problem.values(z)
+    std = {}
+    warnings: list[str] = []
+    for i, p in enumerate(problem.params):
+        v = values[p.label]
+        std[p.label] = p.std(v, float(z_std[i])) if seen[i] > 0.5 else float("inf")
+        if not std[p.label] < abs(v):
+            warnings.append(
+                f"{p.label}: not identifiable from this data (standard error "
+                f"{std[p.label]:.3g} >= |value| {abs(v):.3g}): hold it (--fix) or record an "
+                "experiment that excites it (config/scenarios/identification.yaml)"
+            )
+    for i in range(g):
+        for j in range(i + 1, g):
+            if abs(corr[i, j]) > CORRELATION_WARNING:
+                warnings.append(
+                    f"{labels[i]} and {labels[j]} are correlated {corr[i, j]:+.3f}: the data "
+                    "tells mostly a combination of the two"
+                )
+    lo, hi = problem.bounds()
+    at_bound = [
+        labels[i] for i in range(g) if min(z[i] - lo[i], hi[i] - z[i]) < 1e-6 * (1 + abs(z[i]))
+    ]
+    for label in at_bound:
+        warnings.append(f"{label}: at its bound (the fit wanted more): its value is not a fit")
+    # unweighted RMS per channel
+    resid = r.reshape(-1)  # rows are in window order, channel interleaved by mask
+    rms = _channel_rms(problem, resid)
+    return FitResult(
+        z=z,
+        values=values,
+        std=std,
+        correlation=corr,
+        labels=labels,
+        cost=0.5 * float(r @ r),
+        rows=m,
+        residual_variance=s2,
+        rms_counts=(rms[0], rms[1]),
+        rms_current=(rms[2], rms[3]),
+        iterations=0,
+        evaluations=0,
+        status="",
+        warnings=warnings,
+        at_bound=at_bound,
+    )
+
+
+def _channel_rms(problem: Problem, r: np.ndarray) -> list[float]:
+    """RMS of the unweighted residual per channel (counts, counts, A, A)."""
+    sums, counts = np.zeros(4), np.zeros(4)
+    offset = 0
+    for mask in problem.masks:
+        k = int(mask.sum())
+        block = np.zeros(mask.shape)
+        block[mask] = r[offset : offset + k]
+        offset += k
+        sums += np.sum((block * problem.sigma) ** 2 * mask, axis=0)
+        counts += mask.sum(axis=0)
+    return [float(np.sqrt(s / max(c, 1))) for s, c in zip(sums, counts, strict=True)]
+
+
+__all__ = ["CORRELATION_WARNING", "Evaluator", "FitResult", "fit_problem", "uncertainty"]
