@@ -22,9 +22,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))
 
+import numpy as np  # noqa: E402
 from identification_helpers import TRUE_PHYSICS, as_real_arm_bag, emulate  # noqa: E402
 
 from mm_control.bags.measured import load_measured  # noqa: E402
+from mm_control.bags.reader import load_run  # noqa: E402
 from mm_control.identification.parameters import plant_with  # noqa: E402
 from mm_control.identification.session import IdentifyOptions, identify  # noqa: E402
 from mm_control.identification.simulate import quiet, simulate_window  # noqa: E402
@@ -61,6 +63,19 @@ def main() -> int:
             full, Path(tmp) / "real", ("motors/feedback", "voltage_command", "mass_estimate")
         )
         t_emulate = time.perf_counter() - t0
+        truth_cols = load_run(full).truth
+        peaks = {
+            name: float(np.max(np.abs(truth_cols[name])))
+            for name in (
+                "micro_current",
+                "macro_current",
+                "micro_voltage_applied",
+                "macro_voltage_applied",
+                "micro_rate",
+                "macro_rate",
+            )
+        }
+        link = np.degrees(truth_cols["link_angle"])
         run = load_measured(real)
         designed = args.scenario == "identification.yaml" and args.duration is None
         segments = DESIGNED_SEGMENTS if designed else None
@@ -70,12 +85,18 @@ def main() -> int:
             [run], IdentifyOptions(window=args.window, jobs=args.jobs, segments=segments)
         )
         wall = time.perf_counter() - t1
+        rt = round_trip(args.scenario, run, ident, Path(tmp), args.duration)
     fit = ident.fit
     payloads = DESIGNED_PAYLOADS if designed else [None] * len(ident.payloads)
     truth = dict(TRUE_PHYSICS)
     for i, m in enumerate(payloads):
         truth[f"payload_mass[{i}]"] = m
     print(f"bag: {args.scenario}, {run.duration:.2f} s, emulated in {t_emulate:.1f} s")
+    print(
+        "experiment: link "
+        f"{link.min():.1f}..{link.max():.1f} deg; peaks: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in peaks.items())
+    )
     print(f"{'parameter':26s} {'truth':>10s} {'fitted':>10s} {'std':>9s} {'error':>8s} {'sd':>6s}")
     for label, value in fit.values.items():
         true, std = truth.get(label), fit.std[label]
@@ -112,7 +133,47 @@ def main() -> int:
         f"CPU: main process {tm['main_cpu_s']:.1f} s, twin runs in the workers {twin:.1f} s: "
         f"on an idle machine about {idle:.1f} s wall (ratio {idle / TARGET_S:.2f})"
     )
+    for name, (d_counts, d_current, d_link) in rt.items():
+        print(
+            f"round trip ({name} twin, same scenario and seed): RMS difference to the "
+            f"recording: counts {d_counts[0]:.2f} / {d_counts[1]:.2f}, current "
+            f"{d_current[0] * 1e3:.2f} / {d_current[1] * 1e3:.2f} mA, link angle "
+            f"{d_link:.4f} deg"
+        )
     return 0
+
+
+def round_trip(scenario: str, run, ident, tmp: Path, duration: float | None) -> dict:
+    """The same scenario (same seed) on the fitted twin and on the nominal one, compared with
+    the recording sample by sample: RMS differences of counts, currents, link angle."""
+    from mm_msgs_py.dotted import flatten
+    from mm_sim.model.plant_parameters import PHYSICS
+
+    fitted = {
+        k: v
+        for k, v in flatten(ident.fitted).items()
+        if k in PHYSICS and not k.startswith("sensors.")
+    }
+    out = {}
+    from mm_control.runs.scenario_file import load_scenario
+
+    seed = load_scenario(ROOT / "config" / "scenarios" / scenario).seed
+    cases = (
+        ("fitted", fitted, seed),
+        ("nominal", {}, seed),
+        ("true, another noise seed: the noise's own yardstick", TRUE_PHYSICS, seed + 1),
+    )
+    for name, physics, case_seed in cases:
+        bag = emulate(
+            scenario, tmp / f"twin_{name[:4]}", physics=physics, duration=duration, seed=case_seed
+        )
+        twin = load_measured(bag)
+        n = min(len(twin), len(run))
+        d_counts = np.sqrt(np.mean((twin.counts[:n] - run.counts[:n]) ** 2, axis=0))
+        d_current = np.sqrt(np.mean((twin.current[:n] - run.current[:n]) ** 2, axis=0))
+        deg = 360.0 / (512 * 410)
+        out[name] = (d_counts, d_current, float(d_counts[0] * deg))
+    return out
 
 
 if __name__ == "__main__":

@@ -96,12 +96,14 @@ def test_at_the_truth_the_weighted_residuals_are_the_sensor_noise(recorded):
         ]
     )
     assert problem.sigma[0] == pytest.approx(COUNT_NOISE)
-    # (the first window, where the micro motor breaks away from its friction, may miss by
-    # a few counts more: the median window shows the noise)
+    # the median window shows the noise; the first, where the micro motor breaks away from
+    # its friction at the start of the run, misses by a few counts more (its state converges
+    # slowly), and it is the only one
     assert np.all(np.abs(np.median(per_window, axis=0) - 1.0) < 0.1), per_window
-    assert np.all(per_window < 4.0), per_window
+    assert np.count_nonzero(np.any(per_window > 2.0, axis=1)) <= 1, per_window
 
 
+@pytest.mark.slow  # (about a minute on two idle cores: ten parameters, 2.5 s of data)
 def test_identify_recovers_the_ten_parameters_within_the_targets(recorded):
     _, real = recorded
     run = load_measured(real)

@@ -2,11 +2,18 @@
 
     fit_problem(problem, mapper, workers) -> FitResult
 
-``scipy.optimize.least_squares`` (trust-region reflective, bounds on the scaled variables of
-``parameters``) with a Jacobian of our own: forward differences, one twin run of every window
-per fitted parameter, and the four local variables of all windows in four runs (windows are
-independent: each window's local variables touch only its own residuals). Those runs are the
-cost of the fit, and they are independent: ``mapper`` runs them on the sweeps' process pool.
+Levenberg-Marquardt on the variables of ``parameters`` (scaled, projected onto their bounds)
+with a Jacobian of our own: forward differences (central ones were measured to change neither
+the path nor the result), one twin run of every window per fitted parameter, and the four
+local variables of all windows in four runs (windows are independent: each window's local
+variables touch only its own residuals), assembled sparse. Those runs are
+the cost of the fit, and they are independent: ``mapper`` runs them on the sweeps' process
+pool. Each iteration first tries the Gauss-Newton step (whole, half, quarter), then damped
+steps: correlated parameters make a narrow valley, along which Marquardt's damping alone
+shortens every step (measured: scipy's least_squares, trust-region reflective, took 17 to 30
+Jacobians where this takes 5 to 8). It stops when a step moves every parameter by less than
+0.1 of its standard error, every window's state by less than 0.05 counts, and lowers the
+cost by less than ``FTOL`` of it. (``solve(..., method="trf")`` runs scipy's instead.)
 
 Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n variables):
 
@@ -14,16 +21,18 @@ Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n
     C   = s^2 (J^T J)^{-1}           covariance of z (the local variables included, so the
                                      globals' block is their marginal covariance)
 
-then each parameter's standard error (first order through its scaling) and the correlations
-of the globals. A parameter whose standard error exceeds its value, or whose variable has no
-direction in J (singular), is reported as not identifiable from the data; a pair correlated
-above 0.95 is named.
+each parameter's standard error never below the Newey-West one (``robust_covariance``:
+residuals correlated in time), through its scaling; and the correlations of the globals. A
+parameter whose standard error exceeds its value, or whose variable has no direction in J
+(singular), is reported as not identifiable from the data; a pair correlated above 0.95 is
+named.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -34,13 +43,18 @@ from mm_control.identification.parameters import FD_STEP
 from mm_control.identification.problem import LOCAL_STEP, Mapper, Problem
 
 CORRELATION_WARNING = 0.95
+LM_LAMBDA = 1e-3  # Levenberg-Marquardt's first damping (relative to the normal diagonal)
+LM_LAMBDA_MAX = 1e8
+LINE_SEARCH = (1.0, 0.5, 0.25)  # fractions of the Gauss-Newton step tried first
+STEP_TOLERANCE = 0.1  # stop when a step moves each parameter by less than this many std
+LOCAL_TOLERANCE = 0.05  # counts: and each window's initial state by less than this
 HAC_LAGS = 30  # samples: the residuals' correlation time the robust covariance allows
-MAX_NFEV = 30
-LOCAL_NFEV = 10  # the initial states' stage
-# stop when an iteration lowers the cost by less than this fraction: at the optimum the cost
-# is about half the residual count, so 1e-4 is a change of chi^2 of order 1 (a tenth of a
-# standard error in the parameters): further iterations would buy nothing the data can tell
-FTOL = 1e-4
+MAX_NFEV = 20  # iterations of the full fit
+LOCAL_NFEV = 4  # iterations of the initial states' stage
+# and the last step lowered the cost by less than this fraction of it (the windows' states
+# near a motor's breakaway from friction converge slowly: the cost still drops there while
+# the parameters no longer move)
+FTOL = 1e-3
 
 
 @dataclass
@@ -107,7 +121,7 @@ class Evaluator:
         t = time.perf_counter()
         p = self.p
         zs, steps = [], []
-        for j in globals_:
+        for j in globals_:  # forward differences (backward at an upper bound)
             h = FD_STEP if z[j] + FD_STEP <= self.hi[j] else -FD_STEP
             zj = z.copy()
             zj[j] += h
@@ -132,6 +146,7 @@ class Evaluator:
         data = np.hstack([dense, local]).ravel()
         J = sparse.csr_matrix((data, (rows, cols)), shape=(m, k + p.n_local))
         self.last_parts = dense, local
+        self.last_jacobian = J
         self.njev += 1
         self.time_jac += time.perf_counter() - t
         return J
@@ -139,10 +154,15 @@ class Evaluator:
     def jac(self, x: np.ndarray) -> np.ndarray:
         return self.jacobian(self.full(x), self.free_globals)
 
-    def solve(self, free_globals: list[int], max_nfev: int, verbose: int) -> Any:
-        """least_squares over ``free_globals`` and the locals, from ``z_full``; keeps the
-        optimum in ``z_full``."""
+    def solve(
+        self, free_globals: list[int], max_nfev: int, verbose: int, method: str = "lm"
+    ) -> Any:
+        """Minimise over ``free_globals`` and the locals, from ``z_full``; keeps the optimum
+        in ``z_full``. ``method``: "lm" (``levenberg_marquardt``) or "trf" (scipy's
+        least_squares, trust-region reflective)."""
         self.free_globals = free_globals
+        if method == "lm":
+            return self.levenberg_marquardt(max_nfev, verbose)
         lo, hi = self.free(self.lo), self.free(self.hi)
         x0 = np.clip(self.free(self.z_full), lo + 1e-9, hi - 1e-9)
         sol = least_squares(
@@ -161,6 +181,76 @@ class Evaluator:
         )
         self.z_full = self.full(sol.x)
         return sol
+
+    def levenberg_marquardt(self, max_iterations: int, verbose: int) -> Any:
+        """Levenberg-Marquardt on the normal equations of the sparse Jacobian (dense: a few
+        hundred variables), the variables projected onto their bounds. Stops when an accepted
+        step moves every fitted parameter by less than ``STEP_TOLERANCE`` of its standard
+        error and every window's state by less than ``LOCAL_TOLERANCE`` counts: further
+        iterations would change nothing the data can tell."""
+        lo, hi = self.free(self.lo), self.free(self.hi)
+        x = np.clip(self.free(self.z_full), lo + 1e-9, hi - 1e-9)
+        k = len(self.free_globals)
+        r = self.fun(x)
+        cost = 0.5 * float(r @ r)
+        lam, message = LM_LAMBDA, "the iteration limit was reached"
+        for iteration in range(max_iterations):
+            J = self.jac(x)
+            N = (J.T @ J).toarray()
+            g = J.T @ r
+            d = np.clip(np.diag(N), 1e-12, None)
+            dof = max(len(r) - len(x), 1)
+            s2 = 2.0 * cost / dof
+            # the Gauss-Newton direction, shortened until it lowers the cost (a narrow valley
+            # of correlated parameters is crossed in a few steps, where Marquardt's damping
+            # would shrink the step along it every iteration); then damped steps
+            cost_new, x_new, r_new = np.inf, x, r
+            gn = _solve(N + 1e-9 * np.diag(d), g)
+            for alpha in LINE_SEARCH:
+                x_try = np.clip(x + alpha * gn, lo, hi)
+                r_try = self.fun(x_try)
+                c_try = 0.5 * float(r_try @ r_try)
+                if c_try < cost_new:
+                    cost_new, x_new, r_new = c_try, x_try, r_try
+                if cost_new < cost:
+                    break
+            while not cost_new < cost and lam < LM_LAMBDA_MAX:
+                x_try = np.clip(x + _solve(N + lam * np.diag(d), g), lo, hi)
+                r_try = self.fun(x_try)
+                c_try = 0.5 * float(r_try @ r_try)
+                if c_try < cost_new:
+                    cost_new, x_new, r_new = c_try, x_try, r_try
+                lam *= 4.0
+            if not cost_new < cost:
+                message = "no step lowers the cost (converged to the noise)"
+                break
+            moved = x_new - x
+            drop = (cost - cost_new) / cost
+            x, r, cost, lam = x_new, r_new, cost_new, max(lam / 4.0, LM_LAMBDA)
+            z_std = np.sqrt(s2 * np.clip(np.diag(np.linalg.pinv(N)[:k, :k]), 0, None))
+            global_move = float(np.max(np.abs(moved[:k]) / np.maximum(z_std, 1e-12), initial=0.0))
+            local_move = float(np.max(np.abs(moved[k:]), initial=0.0))
+            if verbose:
+                print(
+                    f"  LM {iteration + 1}: cost {cost:.6g}, lambda {lam:.2g}, largest move "
+                    f"{global_move:.3g} std (globals), {local_move:.3g} counts (locals)"
+                )
+            if global_move < STEP_TOLERANCE and local_move < LOCAL_TOLERANCE and drop < FTOL:
+                message = (
+                    f"converged: the last step moved every parameter by less than "
+                    f"{STEP_TOLERANCE} standard errors and lowered the cost by {drop:.1e}"
+                )
+                break
+        self.z_full = self.full(x)
+        return SimpleNamespace(x=x, message=message, cost=cost)
+
+
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """-A^-1 b (least squares if A is singular)."""
+    try:
+        return -np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        return -np.linalg.lstsq(A, b, rcond=None)[0]
 
 
 def fit_problem(
@@ -181,8 +271,11 @@ def fit_problem(
     sol = ev.solve(list(range(problem.n_global)), max_nfev, verbose)
     elapsed = time.perf_counter() - t0
     z = ev.z_full
-    J = ev.jacobian(z, list(range(problem.n_global)))  # at the optimum (cached base run)
-    result = uncertainty(problem, z, ev.residual(z), J, ev.last_parts)
+    # the Jacobian of the last iteration: its step moved no parameter by a tenth of its
+    # standard error (a fit stopped by the iteration limit gets one at its end)
+    if not sol.message.startswith("converged"):
+        ev.jacobian(z, list(range(problem.n_global)))
+    result = uncertainty(problem, z, ev.residual(z), ev.last_jacobian, ev.last_parts)
     result.iterations, result.evaluations = ev.njev, ev.nfev
     result.status = sol.message
     result.timing = {

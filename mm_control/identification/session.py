@@ -31,7 +31,7 @@ from mm_control.identification.windows import Segment, segments_of, windows_of
 from mm_msgs_py.validation import ParameterError
 from mm_sim.model.params import PlantParams
 
-DEFAULT_WINDOW = 0.25  # s per shooting window
+DEFAULT_WINDOW = 0.1  # s per shooting window (0.25 s: the fit stalls far from the optimum)
 DEFAULT_PAYLOAD = 1.0  # kg: initial payload when the bag has no mass estimate
 
 
