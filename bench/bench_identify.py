@@ -13,6 +13,7 @@ against the target of 60 s for a 10 s bag on 2 cores.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 import tempfile
@@ -34,8 +35,25 @@ from mm_control.identification.windows import count_state  # noqa: E402
 from mm_sim.model.params import PlantParams  # noqa: E402
 
 TARGET_S = 60.0
-DESIGNED_SEGMENTS = [(0.0, 4.95), (5.05, 10.0)]
-DESIGNED_PAYLOADS = [0.5, 1.5]
+GAP = 0.05  # s left out each side of a pick or place
+
+
+def payload_segments(scenario: str, duration: float) -> tuple[list, list[float]]:
+    """The segments between the scenario's payload changes and their true payloads."""
+    from mm_control.runs.scenario_file import load_scenario
+
+    sc = load_scenario(ROOT / "config" / "scenarios" / scenario).scenario
+    edges, payloads = [0.0], [sc.initial.payload_mass]
+    for t, mass in sc.payload_changes:
+        if t < duration:
+            edges.append(t)
+            payloads.append(mass)
+    edges.append(duration)
+    segments = [
+        (a + (GAP if i else 0.0), b - (GAP if i < len(edges) - 2 else 0.0))
+        for i, (a, b) in enumerate(itertools.pairwise(edges))
+    ]
+    return segments, payloads
 
 
 def twin_cost(run, seconds: float = 2.0) -> float:
@@ -77,8 +95,7 @@ def main() -> int:
         }
         link = np.degrees(truth_cols["link_angle"])
         run = load_measured(real)
-        designed = args.scenario == "identification.yaml" and args.duration is None
-        segments = DESIGNED_SEGMENTS if designed else None
+        segments, payloads = payload_segments(args.scenario, run.duration)
         cost = twin_cost(run)
         t1 = time.perf_counter()
         ident = identify(
@@ -87,7 +104,6 @@ def main() -> int:
         wall = time.perf_counter() - t1
         rt = round_trip(args.scenario, run, ident, Path(tmp), args.duration)
     fit = ident.fit
-    payloads = DESIGNED_PAYLOADS if designed else [None] * len(ident.payloads)
     truth = dict(TRUE_PHYSICS)
     for i, m in enumerate(payloads):
         truth[f"payload_mass[{i}]"] = m
@@ -135,8 +151,8 @@ def main() -> int:
     )
     for name, (d_counts, d_current, d_link) in rt.items():
         print(
-            f"round trip ({name} twin, same scenario and seed): RMS difference to the "
-            f"recording: counts {d_counts[0]:.2f} / {d_counts[1]:.2f}, current "
+            f"round trip ({name}): RMS difference to the recording: counts "
+            f"{d_counts[0]:.2f} / {d_counts[1]:.2f}, current "
             f"{d_current[0] * 1e3:.2f} / {d_current[1] * 1e3:.2f} mA, link angle "
             f"{d_link:.4f} deg"
         )
@@ -159,13 +175,13 @@ def round_trip(scenario: str, run, ident, tmp: Path, duration: float | None) -> 
 
     seed = load_scenario(ROOT / "config" / "scenarios" / scenario).seed
     cases = (
-        ("fitted", fitted, seed),
-        ("nominal", {}, seed),
-        ("true, another noise seed: the noise's own yardstick", TRUE_PHYSICS, seed + 1),
+        ("the fitted twin, same seed", fitted, seed),
+        ("the nominal twin, same seed", {}, seed),
+        ("the true physics, another seed: the noise alone", TRUE_PHYSICS, seed + 1),
     )
     for name, physics, case_seed in cases:
         bag = emulate(
-            scenario, tmp / f"twin_{name[:4]}", physics=physics, duration=duration, seed=case_seed
+            scenario, tmp / f"twin_{len(out)}", physics=physics, duration=duration, seed=case_seed
         )
         twin = load_measured(bag)
         n = min(len(twin), len(run))
