@@ -10,9 +10,9 @@ variables touch only its own residuals), assembled sparse. Those runs are
 the cost of the fit, and they are independent: ``mapper`` runs them on the sweeps' process
 pool. Each iteration first tries the Gauss-Newton step (whole, half, quarter), then damped
 steps: correlated parameters make a narrow valley, along which Marquardt's damping alone
-shortens every step (measured: scipy's least_squares, trust-region reflective, took 17 to 30
-Jacobians where this takes 5 to 8). It stops when a step moves every parameter by less than
-0.1 of its standard error, every window's state by less than 0.05 counts, and lowers the
+shortens every step (measured: damped steps alone took 24 Jacobians where this takes 11 on a
+1.5 s bag; scipy's least_squares, trust-region reflective, reached its limit of 30 on 10 s).
+It stops when a step moves every parameter by less than 0.1 of its standard error, every window's state by less than 0.05 counts, and lowers the
 cost by less than ``FTOL`` of it. (``solve(..., method="trf")`` runs scipy's instead.)
 
 Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n variables):
@@ -43,6 +43,7 @@ from mm_control.identification.parameters import FD_STEP
 from mm_control.identification.problem import LOCAL_STEP, Mapper, Problem
 
 CORRELATION_WARNING = 0.95
+MODEL_WARNING = 3.0  # residual variance above which the fit says the model misses the data
 LM_LAMBDA = 1e-3  # Levenberg-Marquardt's first damping (relative to the normal diagonal)
 LM_LAMBDA_MAX = 1e8
 LINE_SEARCH = (1.0, 0.5, 0.25)  # fractions of the Gauss-Newton step tried first
@@ -382,6 +383,13 @@ def uncertainty(
     at_bound = [
         labels[i] for i in range(g) if min(z[i] - lo[i], hi[i] - z[i]) < 1e-6 * (1 + abs(z[i]))
     ]
+    if s2 > MODEL_WARNING:
+        warnings.insert(
+            0,
+            f"residual variance {s2:.3g} (1 = the sensors' noise): the model does not explain "
+            "the data (a held parameter is off, or an effect the model lacks); the standard "
+            "errors are scaled by it but assume the model is right",
+        )
     for label in at_bound:
         warnings.append(f"{label}: at its bound (the fit wanted more): its value is not a fit")
     # unweighted RMS per channel
