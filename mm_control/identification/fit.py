@@ -13,7 +13,8 @@ steps: correlated parameters make a narrow valley, along which Marquardt's dampi
 shortens every step (measured: damped steps alone took 24 Jacobians where this takes 11 on a
 1.5 s bag; scipy's least_squares, trust-region reflective, reached its limit of 30 on 10 s).
 It stops when a step moves every parameter by less than 0.1 of its standard error, every
-window's state by less than 0.05 counts, and lowers the cost by less than ``FTOL`` of it. (``solve(..., method="trf")`` runs scipy's instead.)
+window's state by less than 0.05 counts, and lowers the cost by less than ``FTOL`` of it.
+(``solve(..., method="trf")`` runs scipy's instead.)
 
 Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n variables):
 
