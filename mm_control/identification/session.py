@@ -102,10 +102,11 @@ def _initial_payloads(runs: list[MeasuredRun], segments: list[Segment], given: f
 
 
 def build_problem(runs: list[MeasuredRun], options: IdentifyOptions) -> tuple[Problem, list]:
-    names = check_names(options.fit)
     for name in options.fixes:
-        if name in names:
-            raise ParameterError(f"--fix {name}: it is also in --fit")
+        if name != PAYLOAD:
+            check_names([name])  # (a misspelt --fix is an error, not a silent no-op)
+    # a held parameter leaves the fit set (--fix micro.viscous_damping=6e-6 with the default)
+    names = check_names([n for n in options.fit if n not in options.fixes])
     base = plant_with(options.initial, {k: v for k, v in options.fixes.items() if k != PAYLOAD})
     period = base.control_period
     for run in runs:
