@@ -1,8 +1,8 @@
 # A recording plan for system identification (docs/identification.md, "The designed
 # experiment"): the shipped controllers and planner, nothing added to them, so the same file
-# runs on the real arm. 10 s in two payload segments (identify with --segment 0:4.9
-# --segment 5.1:10); each part is there for a parameter:
-#   - large moves at two speeds across 40..140 deg: the spring's pull on the nut varies as
+# runs on the real arm. 10 s in two payload segments (identify with --segment 0:4.95
+# --segment 5.05:10); each part is there for a parameter:
+#   - large moves at several speeds across 45..135 deg: the spring's pull on the nut varies as
 #     k (a - r cos phi) (spring stiffness), the motors run fast (viscous damping, back-EMF
 #     against resistance)
 #   - quick small reversals (a chirp of +-4 deg moves, 0.4 s down to 0.2 s): accelerations
