@@ -14,6 +14,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from mm_control.identification.fit import MAX_NFEV
 from mm_control.identification.parameters import DEFAULT_FIT
 from mm_control.identification.session import DEFAULT_WINDOW, IdentifyOptions
 
@@ -55,7 +56,9 @@ def parser() -> argparse.ArgumentParser:
         default=DEFAULT_WINDOW,
         help=f"shooting window [s] (default {DEFAULT_WINDOW})",
     )
-    ap.add_argument("--max-evaluations", type=int, default=30, help="of the full fit")
+    ap.add_argument(
+        "--max-iterations", type=int, default=MAX_NFEV, help="of the full fit (Jacobians)"
+    )
     ap.add_argument("--json", help="write the report here")
     ap.add_argument("--params-out", help="write the fitted twin's params file here")
     ap.add_argument("--plots", help="write the figures to this directory")
@@ -110,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             window=args.window,
             jobs=args.jobs or default_jobs(),
             backend=args.backend,
-            max_nfev=args.max_evaluations,
+            max_nfev=args.max_iterations,
         )
         runs = [load_measured(b, args.namespace) for b in args.bags]
         held_out = None

@@ -280,6 +280,12 @@ def fit_problem(
     result = uncertainty(problem, z, ev.residual(z), ev.last_jacobian, ev.last_parts)
     result.iterations, result.evaluations = ev.njev, ev.nfev
     result.status = sol.message
+    if not sol.message.startswith("converged"):
+        result.warnings.insert(
+            0,
+            f"the fit stopped before it converged ({sol.message}): the values may not be the "
+            "optimum (--max-iterations, or a shorter --window)",
+        )
     result.timing = {
         "fit_s": elapsed,
         "initial_states_s": t1 - t0,

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from mm_control.bags.measured import MeasuredRun
-from mm_control.identification.fit import FitResult, fit_problem
+from mm_control.identification.fit import MAX_NFEV, FitResult, fit_problem
 from mm_control.identification.parameters import (
     DEFAULT_FIT,
     PAYLOAD,
@@ -45,7 +45,7 @@ class IdentifyOptions:
     window: float = DEFAULT_WINDOW
     jobs: int = 1
     backend: str = "process"
-    max_nfev: int = 40
+    max_nfev: int = MAX_NFEV  # iterations of the full fit
 
 
 @dataclass
