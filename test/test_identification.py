@@ -103,7 +103,7 @@ def test_at_the_truth_the_weighted_residuals_are_the_sensor_noise(recorded):
     assert np.count_nonzero(np.any(per_window > 2.0, axis=1)) <= 1, per_window
 
 
-@pytest.mark.slow  # (about a minute on two idle cores: ten parameters, 2.5 s of data)
+@pytest.mark.slow  # (ten parameters, 2.5 s of data: 29 s measured, 172 s at load average 12)
 def test_identify_recovers_the_ten_parameters_within_the_targets(recorded):
     _, real = recorded
     run = load_measured(real)
