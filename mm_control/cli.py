@@ -10,6 +10,7 @@
     mm_arm score CONTROLLER_CONFIG [...] [--suite standard|quick|FILE.yaml] [-o DIR] [--json OUT]
     mm_arm goal DEG:S [DEG:S ...] [--ns NAME] [--timeout S] [--json]
     mm_arm urdf | animate BAG | view BAG|--live     (mm_control.viewer.command: seeing the arm)
+    mm_arm identify BAG [BAG ...] [--fit NAME,...] [--fix NAME=VALUE] [--segment T0:T1] ...
 
 ``run`` (default scenario: config/scenarios/pick_and_place.yaml) starts the plant, planner, both
 controllers and the recorder in one process on one executor, lockstep, faster than real
@@ -19,6 +20,7 @@ same nodes as separate processes on the wall clock instead. ``up`` starts the gr
 processes and keeps it running until Ctrl-C (``mm_control.runs.bringup``). ``sweep`` runs
 many cases of a scenario in the ROS-free closed loop (``mm_control.sweeps``). ``goal`` sends a
 goal to a running graph and prints the planner's verdict (``mm_control.runs.goal_client``).
+``identify`` fits the twin's physics to bags (``mm_control.identification``).
 
 cli: the top room; it may import every other one, and none imports it.
 """
@@ -49,6 +51,7 @@ VERB_HELP = {
     "urdf": "write the joint's URDF from its physics parameters",
     "animate": "an animation (GIF / MP4) of a recorded run",
     "view": "serve the 3-D scene to Foxglove (live or a bag)",
+    "identify": "fit the twin's physics to recorded bags",
 }
 
 
@@ -303,6 +306,12 @@ def cmd_score(argv: list[str]) -> int:
     return score_main(argv)
 
 
+def cmd_identify(argv: list[str]) -> int:
+    from mm_control.identification.command import main as identify_main
+
+    return identify_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "score":
@@ -320,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
 
         mains = {"urdf": command.urdf_main, "animate": command.animate_main}
         return mains.get(argv[0], command.view_main)(argv[1:])
+    if argv and argv[0] == "identify":
+        return cmd_identify(argv[1:])
     if argv and argv[0] in ("analyze", "compare", "repair"):
         return {"analyze": main_analyze, "compare": main_compare, "repair": cmd_repair}[argv[0]](
             argv[1:]

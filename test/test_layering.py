@@ -1,5 +1,6 @@
 """The house's rooms import one way: contract <- model <- laws <- nodes <- runs <- design <-
-bags <- analysis <- sweeps <- score <- cli, and the ROS-free rooms never import ROS.
+bags <- analysis <- sweeps / viewer <- identification / score <- cli, and the ROS-free rooms
+never import ROS.
 
 Every import statement of every module counts, also those inside functions (a lazy import is
 still a dependency). A second check imports each ROS-free module in a fresh interpreter and
@@ -34,6 +35,7 @@ ROOMS: dict[str, int] = {
     "mm_control.sweeps": 8,  # sweeps (many ROS-free runs, their rows and figures)
     "mm_control.viewer": 8,  # seeing the arm: mm_arm urdf / animate / view
     "mm_control.score": 9,  # score (controllers ranked on a suite; its fault cases in the graph)
+    "mm_control.identification": 9,  # identification (reads bags, simulates, uses sweeps)
     "mm_control.cli": 10,  # cli
     # the package roots only hold a docstring: they are below everything
     "mm_sim": -1,
@@ -46,6 +48,7 @@ ROS_FREE = (
     "mm_control.analysis",
     "mm_control.design",
     "mm_control.sweeps",
+    "mm_control.identification",
 )
 ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "trajectory_msgs")
 # ROS-free modules of rooms that also hold nodes: checked for rclpy at import too
