@@ -187,7 +187,11 @@ class BagSink:
             self._write([], final=True)
             for topic, msgtype in self._types.items():
                 if not self.bag.has_topic(topic):
-                    self.bag.add_topic(topic, msgtype, self._offered.get(topic, []))
+                    # with sim time, no QoS for a topic that sent nothing: whether its
+                    # publisher was discovered by now is wall time's, and the same run
+                    # records the same bytes
+                    offered = [] if self.use_sim_time else self._offered.get(topic, [])
+                    self.bag.add_topic(topic, msgtype, offered)
             self.bag.close()
         return self.stats()
 
