@@ -183,7 +183,9 @@ def test_mm_viz_draws_rate_instants_a_second_of_plant_time_and_refuses_a_bad_rat
     node._scene_pub.publish = sent.append  # (what it would send)
     try:
         for k in range(1001):  # 1 s of 1 kHz ground truth, the link turning
-            truth = GroundTruth(k * 1_000_000, 1.0 + 1e-3 * k, *[0.5] * 18)
+            truth = GroundTruth(
+                k * 1_000_000, 1.0 + 1e-3 * k, *[0.5] * (len(GroundTruth._fields) - 2)
+            )
             node._truth.append(truth.to_cdr(k * 1_000_000))  # (as its subscription keeps it)
             node._on_feedback(b"")  # (the sample's feedback: only its arrival is read)
     finally:
