@@ -8,10 +8,13 @@ force I_lim; from then on it holds the current there, the voltage following the 
 and gives the command back as soon as it would lower |I|, s (V_c - R s I_lim - k_b w) < 0.
 A period whose start or end comes near a limit (``NEAR_LIMIT``: a current, or the
 quasi-static current (V - k_b w) / R the inductive one tends to; ``JointPlant.step`` tells
-from its single step) is integrated in 2^4
-dyadic substeps, and a substep in which a motor meets or leaves the limit is halved (up to
-``EVENT_DEPTH`` times more: T / 16384 = 61 ns at T = 1 ms) until the instant is found; the
-integrator then runs the held motor with its current fixed (``ExponentialIntegrator.held``).
+from its single step) is integrated again in dyadic substeps: as long as a substep may be
+while no motor meets or leaves its limit in it and no motor that drives its command comes
+near its limit (then at most 1/2^4 of the period, so that a current rising past the limit
+and back inside it is seen); a substep in which a motor meets or leaves the limit is halved
+(down to T / 16384 = 61 ns at T = 1 ms) until the instant is found. The integrator runs a
+held motor with its current fixed (``ExponentialIntegrator.held``): a period held at the limit
+throughout is one step.
 A period in which no limit binds keeps the single step computed first, bit for bit.
 
 Two more cases of the same mechanism:
@@ -132,7 +135,7 @@ class CurrentLimiter:
         currents = [self._phase_current(x, m, phase, sign, commands, limits) for m in (0, 1)]
         ticks = 0
         while ticks < _TICKS:
-            size = _COARSE
+            size = _TICKS  # the longest substep the period's ticks so far allow
             while ticks % size:
                 size >>= 1
             inputs, held = self._inputs(phase, sign, commands, limits)
@@ -141,7 +144,12 @@ class CurrentLimiter:
                 hs = h * size / _TICKS
                 x_new = integrator.step(x, inputs[0], inputs[1], hs)
                 events = self._events(x_new, phase, sign, commands, limits, tripped, free)
-                if not events or size == 1:
+                if events:
+                    if size == 1:
+                        break
+                elif size <= _COARSE or not self._near(
+                    x, x_new, phase, sign, commands, limits, free
+                ):
                     break
                 size >>= 1
             for motor in (0, 1):
@@ -183,6 +191,23 @@ class CurrentLimiter:
             else:
                 b.end_voltage = self._drive(motor, phase, sign, commands)
         return x, books
+
+    def _near(self, x0, x1, phase, sign, commands, limits, free) -> bool:
+        """Whether a motor that drives its command comes near its limit over a substep from
+        x0 to x1 (as ``JointPlant.step`` tells for a whole period): such a substep is cut
+        to at most 1/16 of the period, so that a current that rises past its limit and
+        falls back inside it is seen (a held motor's substep may be as long as it lasts)."""
+        for motor in (0, 1):
+            if not free[motor] or phase[motor] == HELD:
+                continue
+            _, rate, current = _ROWS[motor]
+            kb, R = self._kb[motor], self._R[motor]
+            near, v = NEAR_LIMIT * limits[motor], self._drive(motor, phase, sign, commands)
+            if abs(v - kb * x0[rate]) > near * R or abs(v - kb * x1[rate]) > near * R:
+                return True
+            if self._inductive and (abs(x0[current]) > near or abs(x1[current]) > near):
+                return True
+        return False
 
     def _start_phase(self, x, motor, commands, limits, tripped) -> tuple[int, float]:
         """A motor's phase at the period's start (and its current set onto a limit held)."""
