@@ -1,11 +1,15 @@
 """``mm_arm identify BAG [BAG ...] [--fit NAME,...] [--fix NAME=VALUE ...] [--initial PLANT.yaml]
 [--segment T0:T1 ...] [--validate T0:T1 | --validate-bag BAG] [--json OUT.json]
-[--params-out PLANT.yaml] [--plots DIR] [-j N]``
+[--params-out PLANT.yaml] [--plots DIR] [-j N]
+[--round-trip SCENARIO.yaml [--round-trip-out DIR]]``
 
 Fits the twin's physics to recordings (docs/identification.md): reads only motors/feedback and
 the voltage commands (and the mass estimate, if recorded), prints each parameter with its
 standard error and the warnings, and writes the JSON, the fitted params file and the figures
-asked for. Exit code 0 after a fit, 2 for a bad bag or option.
+asked for. ``--round-trip SCENARIO.yaml``: then runs that scenario (the one the first bag
+recorded) through the graph (``mm_arm run``) on the fitted twin (the params file's physics as
+its ``plant.physics``) and on the report's, and prints how far each bag is from the first
+bag (``round_trip``). Exit code 0 after a fit, 2 for a bad bag or option.
 """
 
 from __future__ import annotations
@@ -57,12 +61,24 @@ def parser() -> argparse.ArgumentParser:
         help=f"shooting window [s] (default {DEFAULT_WINDOW})",
     )
     ap.add_argument(
-        "--max-iterations", type=int, default=MAX_NFEV, help="of the full fit (Jacobians)"
+        "--max-iterations",
+        type=int,
+        default=MAX_NFEV,
+        help=f"residual evaluations of the full fit (default {MAX_NFEV})",
     )
     ap.add_argument("--json", help="write the report here")
     ap.add_argument("--params-out", help="write the fitted twin's params file here")
     ap.add_argument("--plots", help="write the figures to this directory")
     ap.add_argument("-j", "--jobs", type=int, help="workers (default: all cores)")
+    ap.add_argument(
+        "--round-trip",
+        metavar="SCENARIO.yaml",
+        help="re-run the scenario the first bag recorded on the fitted and the nominal twin "
+        "(mm_arm run) and compare their bags with it",
+    )
+    ap.add_argument(
+        "--round-trip-out", metavar="DIR", help="keep the round trip's runs here (default: none)"
+    )
     ap.add_argument("--backend", choices=("process", "ray"), default="process")
     return ap
 
@@ -115,6 +131,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             backend=args.backend,
             max_nfev=args.max_iterations,
         )
+        if args.round_trip:
+            from mm_control.runs.scenario_file import ScenarioError, load_scenario
+
+            try:
+                load_scenario(args.round_trip)
+            except ScenarioError as err:
+                raise ValueError(f"--round-trip: {err}") from None
         runs = [load_measured(b, args.namespace) for b in args.bags]
         held_out = None
         if args.validate:
@@ -142,14 +165,52 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
     data = report(ident, validation)
     _print(data)
-    if args.json:
-        write_json(data, args.json)
     if args.params_out:
         write_params_file(ident, args.params_out)
+    if args.round_trip:
+        try:
+            data["round_trip"] = _round_trip(ident, runs[0], args)
+        except RuntimeError as err:
+            print(f"mm_arm identify --round-trip: {err}", file=sys.stderr)
+            return 1
+    if args.json:
+        write_json(data, args.json)
     if args.plots:
         for path in write_plots(ident, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+def _round_trip(ident, recording, args: argparse.Namespace) -> dict:
+    """The fitted twin (through its params file) and the nominal one re-run the scenario."""
+    import tempfile
+    from pathlib import Path
+
+    from mm_control.identification.outputs import write_params_file
+    from mm_control.identification.round_trip import (
+        TwinCase,
+        format_difference,
+        physics_of_params_file,
+        round_trip,
+    )
+
+    with tempfile.TemporaryDirectory() as tmp:
+        directory = Path(args.round_trip_out or tmp)
+        directory.mkdir(parents=True, exist_ok=True)
+        params_file = Path(args.params_out or directory / "fitted_plant.yaml")
+        if not args.params_out:
+            write_params_file(ident, params_file)
+        cases = [
+            TwinCase("fitted", physics_of_params_file(params_file)),
+            TwinCase("nominal", {}),
+        ]
+        diffs = round_trip(args.round_trip, recording, cases, directory)
+    for name, d in diffs.items():
+        print(format_difference(f"the {name} twin", d))
+    return {
+        "scenario": str(args.round_trip),
+        **{name: d.as_dict() for name, d in diffs.items()},
+    }
 
 
 def _print(data: dict) -> None:

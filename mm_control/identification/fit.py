@@ -2,19 +2,30 @@
 
     fit_problem(problem, mapper, workers) -> FitResult
 
-Levenberg-Marquardt on the variables of ``parameters`` (scaled, projected onto their bounds)
-with a Jacobian of our own: forward differences (central ones were measured to change neither
-the path nor the result), one twin run of every window per fitted parameter, and the four
-local variables of all windows in four runs (windows are independent: each window's local
-variables touch only its own residuals), assembled sparse. Those runs are
-the cost of the fit, and they are independent: ``mapper`` runs them on the sweeps' process
-pool. Each iteration first tries the Gauss-Newton step (whole, half, quarter), then damped
-steps: correlated parameters make a narrow valley, along which Marquardt's damping alone
-shortens every step (measured: damped steps alone took 24 Jacobians where this takes 11 on a
-1.5 s bag; scipy's least_squares, trust-region reflective, reached its limit of 30 on 10 s).
-It stops when a step moves every parameter by less than 0.1 of its standard error, every
-window's state by less than 0.05 counts, and lowers the cost by less than ``FTOL`` of it.
-(``solve(..., method="trf")`` runs scipy's instead.)
+scipy.optimize.least_squares (trust-region reflective, ``tr_solver="lsmr"``,
+``x_scale="jac"``) on the variables of ``parameters`` (scaled, within their bounds) with a
+Jacobian of our own: forward differences (central ones were measured to change neither the
+path nor the result), one twin run of every window per fitted parameter, and the four local
+variables of all windows in four runs (windows are independent: each window's local variables
+touch only its own residuals), assembled sparse. Those runs are the cost of the fit, and they
+are independent: ``mapper`` runs them on the sweeps' process pool. It stops when a step lowers
+the cost by less than ``FTOL`` of it.
+
+Why scipy's and not a Levenberg-Marquardt of our own (the fit's optimiser until measured):
+with the variables scaled by the Jacobian's columns scipy's trust region follows the narrow
+valley of the correlated parameters, and it needs one residual run per iteration where the
+LM's line search spent three. Measured (bench/bench_fit_methods.py, -j 2, CPU = this
+process's plus the workers' twin runs), our LM / scipy lsmr / scipy exact:
+
+    test case (mismatch.yaml, 2.5 s, 2 kg):  Jacobians 17 / 13 / 14, residual runs 54 / 12 /
+        13, CPU 25.1 / 16.2 / 17.8 s, residual variance 1.610 / 0.978 / 0.978
+    designed experiment (identification.yaml, 10 s): Jacobians 13 / 12, residual runs 32 /
+        11, CPU 76.8 / 64.2 s, residual variance 2.193 / 1.392
+
+all values within the issue's tolerances with each; scipy's reaches a lower cost (the LM
+stopped where no step of its own lowered the cost). ``x_scale=1.0`` (the scaled variables
+as they are) was measured earlier to take 24 Jacobians on 3 s and to stop at 30 evaluations
+on 10 s: the Jacobian's scaling is what makes it serve.
 
 Uncertainty, from the Jacobian J at the optimum (weighted residuals r, m rows, n variables):
 
@@ -33,7 +44,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -45,17 +55,12 @@ from mm_control.identification.problem import LOCAL_STEP, Mapper, Problem
 
 CORRELATION_WARNING = 0.95
 MODEL_WARNING = 3.0  # residual variance above which the fit says the model misses the data
-LM_LAMBDA = 1e-3  # Levenberg-Marquardt's first damping (relative to the normal diagonal)
-LM_LAMBDA_MAX = 1e8
-LINE_SEARCH = (1.0, 0.5, 0.25)  # fractions of the Gauss-Newton step tried first
-STEP_TOLERANCE = 0.1  # stop when a step moves each parameter by less than this many std
-LOCAL_TOLERANCE = 0.05  # counts: and each window's initial state by less than this
 HAC_LAGS = 30  # samples: the residuals' correlation time the robust covariance allows
-MAX_NFEV = 20  # iterations of the full fit
-LOCAL_NFEV = 4  # iterations of the initial states' stage
-# and the last step lowered the cost by less than this fraction of it (the windows' states
-# near a motor's breakaway from friction converge slowly: the cost still drops there while
-# the parameters no longer move)
+MAX_NFEV = 40  # residual evaluations of the full fit (scipy's max_nfev)
+LOCAL_NFEV = 4  # of the initial states' stage
+# stop when the last step lowered the cost by less than this fraction of it (the windows'
+# states near a motor's breakaway from friction converge slowly: the cost still drops there
+# while the parameters no longer move)
 FTOL = 1e-3
 
 
@@ -93,6 +98,7 @@ class Evaluator:
         self.lo, self.hi = problem.bounds()
         self.z_full = problem.z0()
         self.free_globals = list(range(problem.n_global))
+        self.last_jacobian_z: np.ndarray | None = None
 
     def full(self, x: np.ndarray) -> np.ndarray:
         z = self.z_full.copy()
@@ -148,7 +154,7 @@ class Evaluator:
         data = np.hstack([dense, local]).ravel()
         J = sparse.csr_matrix((data, (rows, cols)), shape=(m, k + p.n_local))
         self.last_parts = dense, local
-        self.last_jacobian = J
+        self.last_jacobian, self.last_jacobian_z = J, z.copy()
         self.njev += 1
         self.time_jac += time.perf_counter() - t
         return J
@@ -157,24 +163,26 @@ class Evaluator:
         return self.jacobian(self.full(x), self.free_globals)
 
     def solve(
-        self, free_globals: list[int], max_nfev: int, verbose: int, method: str = "lm"
+        self, free_globals: list[int], max_nfev: int, verbose: int, tr_solver: str = "lsmr"
     ) -> Any:
-        """Minimise over ``free_globals`` and the locals, from ``z_full``; keeps the optimum
-        in ``z_full``. ``method``: "lm" (``levenberg_marquardt``) or "trf" (scipy's
-        least_squares, trust-region reflective)."""
+        """Minimise over ``free_globals`` and the locals, from ``z_full``, with scipy's
+        least_squares (trust-region reflective, bounds, variables scaled by the Jacobian's
+        columns; ``max_nfev`` residual evaluations); keeps the optimum in ``z_full``.
+        ``tr_solver``: "lsmr" (the sparse Jacobian) or "exact" (dense: small problems)."""
         self.free_globals = free_globals
-        if method == "lm":
-            return self.levenberg_marquardt(max_nfev, verbose)
+        if tr_solver not in ("lsmr", "exact"):
+            raise ValueError(f"tr_solver {tr_solver!r}: give 'lsmr' or 'exact'")
+        jac = self.jac if tr_solver == "lsmr" else (lambda x: self.jac(x).toarray())
         lo, hi = self.free(self.lo), self.free(self.hi)
         x0 = np.clip(self.free(self.z_full), lo + 1e-9, hi - 1e-9)
         sol = least_squares(
             self.fun,
             x0,
-            jac=self.jac,
+            jac=jac,
             bounds=(lo, hi),
             method="trf",
-            tr_solver="lsmr",
-            x_scale=1.0,
+            tr_solver=tr_solver,
+            x_scale="jac",
             max_nfev=max_nfev,
             ftol=FTOL,
             xtol=1e-8,
@@ -182,77 +190,9 @@ class Evaluator:
             verbose=verbose,
         )
         self.z_full = self.full(sol.x)
+        if sol.status > 0:  # (0: the evaluation limit)
+            sol.message = f"converged: {sol.message}"
         return sol
-
-    def levenberg_marquardt(self, max_iterations: int, verbose: int) -> Any:
-        """Levenberg-Marquardt on the normal equations of the sparse Jacobian (dense: a few
-        hundred variables), the variables projected onto their bounds. Stops when an accepted
-        step moves every fitted parameter by less than ``STEP_TOLERANCE`` of its standard
-        error and every window's state by less than ``LOCAL_TOLERANCE`` counts: further
-        iterations would change nothing the data can tell."""
-        lo, hi = self.free(self.lo), self.free(self.hi)
-        x = np.clip(self.free(self.z_full), lo + 1e-9, hi - 1e-9)
-        k = len(self.free_globals)
-        r = self.fun(x)
-        cost = 0.5 * float(r @ r)
-        lam, message = LM_LAMBDA, "the iteration limit was reached"
-        for iteration in range(max_iterations):
-            J = self.jac(x)
-            N = (J.T @ J).toarray()
-            g = J.T @ r
-            d = np.clip(np.diag(N), 1e-12, None)
-            dof = max(len(r) - len(x), 1)
-            s2 = 2.0 * cost / dof
-            # the Gauss-Newton direction, shortened until it lowers the cost (a narrow valley
-            # of correlated parameters is crossed in a few steps, where Marquardt's damping
-            # would shrink the step along it every iteration); then damped steps
-            cost_new, x_new, r_new = np.inf, x, r
-            gn = _solve(N + 1e-9 * np.diag(d), g)
-            for alpha in LINE_SEARCH:
-                x_try = np.clip(x + alpha * gn, lo, hi)
-                r_try = self.fun(x_try)
-                c_try = 0.5 * float(r_try @ r_try)
-                if c_try < cost_new:
-                    cost_new, x_new, r_new = c_try, x_try, r_try
-                if cost_new < cost:
-                    break
-            while not cost_new < cost and lam < LM_LAMBDA_MAX:
-                x_try = np.clip(x + _solve(N + lam * np.diag(d), g), lo, hi)
-                r_try = self.fun(x_try)
-                c_try = 0.5 * float(r_try @ r_try)
-                if c_try < cost_new:
-                    cost_new, x_new, r_new = c_try, x_try, r_try
-                lam *= 4.0
-            if not cost_new < cost:
-                message = "no step lowers the cost (converged to the noise)"
-                break
-            moved = x_new - x
-            drop = (cost - cost_new) / cost
-            x, r, cost, lam = x_new, r_new, cost_new, max(lam / 4.0, LM_LAMBDA)
-            z_std = np.sqrt(s2 * np.clip(np.diag(np.linalg.pinv(N)[:k, :k]), 0, None))
-            global_move = float(np.max(np.abs(moved[:k]) / np.maximum(z_std, 1e-12), initial=0.0))
-            local_move = float(np.max(np.abs(moved[k:]), initial=0.0))
-            if verbose:
-                print(
-                    f"  LM {iteration + 1}: cost {cost:.6g}, lambda {lam:.2g}, largest move "
-                    f"{global_move:.3g} std (globals), {local_move:.3g} counts (locals)"
-                )
-            if global_move < STEP_TOLERANCE and local_move < LOCAL_TOLERANCE and drop < FTOL:
-                message = (
-                    f"converged: the last step moved every parameter by less than "
-                    f"{STEP_TOLERANCE} standard errors and lowered the cost by {drop:.1e}"
-                )
-                break
-        self.z_full = self.full(x)
-        return SimpleNamespace(x=x, message=message, cost=cost)
-
-
-def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """-A^-1 b (least squares if A is singular)."""
-    try:
-        return -np.linalg.solve(A, b)
-    except np.linalg.LinAlgError:
-        return -np.linalg.lstsq(A, b, rcond=None)[0]
 
 
 def fit_problem(
@@ -262,20 +202,21 @@ def fit_problem(
     max_nfev: int = MAX_NFEV,
     verbose: int = 0,
     local_nfev: int = LOCAL_NFEV,
+    tr_solver: str = "lsmr",
 ) -> FitResult:
     """Fit ``problem`` from its initial values (see the module docstring): first the windows'
     initial states alone at the initial parameters (a Jacobian costs four twin runs), then
     everything."""
     ev = Evaluator(problem, mapper, workers)
     t0 = time.perf_counter()
-    ev.solve([], local_nfev, verbose)
+    ev.solve([], local_nfev, verbose, tr_solver)
     t1 = time.perf_counter()
-    sol = ev.solve(list(range(problem.n_global)), max_nfev, verbose)
+    sol = ev.solve(list(range(problem.n_global)), max_nfev, verbose, tr_solver)
     elapsed = time.perf_counter() - t0
     z = ev.z_full
-    # the Jacobian of the last iteration: its step moved no parameter by a tenth of its
-    # standard error (a fit stopped by the iteration limit gets one at its end)
-    if not sol.message.startswith("converged"):
+    # the uncertainty needs the Jacobian at the optimum: the last iteration's if it was
+    # taken there, else one more
+    if not np.array_equal(ev.last_jacobian_z, z):
         ev.jacobian(z, list(range(problem.n_global)))
     result = uncertainty(problem, z, ev.residual(z), ev.last_jacobian, ev.last_parts)
     result.iterations, result.evaluations = ev.njev, ev.nfev

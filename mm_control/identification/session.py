@@ -45,7 +45,8 @@ class IdentifyOptions:
     window: float = DEFAULT_WINDOW
     jobs: int = 1
     backend: str = "process"
-    max_nfev: int = MAX_NFEV  # iterations of the full fit
+    max_nfev: int = MAX_NFEV  # residual evaluations of the full fit
+    tr_solver: str = "lsmr"  # scipy's trust-region solver: "lsmr" (sparse) or "exact"
 
 
 @dataclass
@@ -130,7 +131,7 @@ def identify(runs: list[MeasuredRun], options: IdentifyOptions) -> Identificatio
     problem, segments = build_problem(runs, options)
     with pool_mapper(options.jobs, options.backend) as (mapper, workers):
         t1 = time.perf_counter()
-        fit = fit_problem(problem, mapper, workers, options.max_nfev)
+        fit = fit_problem(problem, mapper, workers, options.max_nfev, tr_solver=options.tr_solver)
     fitted, payloads = problem.plant_and_payloads(fit.z)
     timing = {
         "setup_s": t1 - t0,
