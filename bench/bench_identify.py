@@ -7,7 +7,9 @@ default fit parameters all differ from the report's (the fit is not told), cuts 
 what a real arm's holds, identifies it, and prints per parameter the truth, the fitted value,
 its standard error, the error in per cent and in standard errors; then the timing: the cost of
 one simulated second of the twin, the fit's twin runs (residuals, Jacobians) and the total,
-against the target of 60 s for a 10 s bag on 2 cores.
+against the target of 60 s for a 10 s bag on 2 cores; then the round trip: the scenario re-run
+through the ROS graph (`mm_arm run`) on the fitted twin, the nominal one and the true physics
+with another noise seed, each bag's RMS difference to the recording.
 """
 
 from __future__ import annotations
@@ -160,36 +162,41 @@ def main() -> int:
 
 
 def round_trip(scenario: str, run, ident, tmp: Path, duration: float | None) -> dict:
-    """The same scenario (same seed) on the fitted twin and on the nominal one, compared with
-    the recording sample by sample: RMS differences of counts, currents, link angle."""
-    from mm_msgs_py.dotted import flatten
-    from mm_sim.model.plant_parameters import PHYSICS
+    """The same scenario run through the ROS graph (`mm_arm run`, same seed) on the fitted
+    twin (through its params file) and on the nominal one, and on the true physics with
+    another seed (the noise's yardstick), compared with the recording sample by sample
+    (``mm_control.identification.round_trip``): RMS differences of counts, currents, link
+    angle."""
+    import yaml
 
-    fitted = {
-        k: v
-        for k, v in flatten(ident.fitted).items()
-        if k in PHYSICS and not k.startswith("sensors.")
-    }
-    out = {}
-    from mm_control.runs.scenario_file import load_scenario
-
-    seed = load_scenario(ROOT / "config" / "scenarios" / scenario).seed
-    cases = (
-        ("the fitted twin, same seed", fitted, seed),
-        ("the nominal twin, same seed", {}, seed),
-        ("the true physics, another seed: the noise alone", TRUE_PHYSICS, seed + 1),
+    from mm_control.identification.outputs import write_params_file
+    from mm_control.identification.round_trip import (
+        TwinCase,
+        physics_of_params_file,
+        round_trip,
+        twin_scenario,
     )
-    for name, physics, case_seed in cases:
-        bag = emulate(
-            scenario, tmp / f"twin_{len(out)}", physics=physics, duration=duration, seed=case_seed
-        )
-        twin = load_measured(bag)
-        n = min(len(twin), len(run))
-        d_counts = np.sqrt(np.mean((twin.counts[:n] - run.counts[:n]) ** 2, axis=0))
-        d_current = np.sqrt(np.mean((twin.current[:n] - run.current[:n]) ** 2, axis=0))
-        deg = 360.0 / (512 * 410)
-        out[name] = (d_counts, d_current, float(d_counts[0] * deg))
-    return out
+
+    raw = yaml.safe_load((ROOT / "config" / "scenarios" / scenario).read_text())
+    if duration is not None:
+        raw["duration"] = duration
+        raw["events"] = [e for e in raw.get("events") or [] if e["t"] < duration]
+    raw["controller_config"] = str(ROOT / "config" / "controllers.yaml")
+    arm = tmp / "arm.yaml"
+    arm.write_text(yaml.safe_dump(raw, sort_keys=False))
+    truth = {"link.link_length": 0.4, **TRUE_PHYSICS}
+    twin_scenario(arm, truth, arm)
+    write_params_file(ident, tmp / "fitted_plant.yaml")
+    cases = [
+        TwinCase("the fitted twin, same seed", physics_of_params_file(tmp / "fitted_plant.yaml")),
+        TwinCase("the nominal twin, same seed", {}),
+        TwinCase("the true physics, another seed: the noise alone", truth, raw["seed"] + 1),
+    ]
+    diffs = round_trip(arm, run, cases, tmp / "round_trip")
+    return {
+        name: (np.array(d.counts), np.array(d.current), d.link_angle_deg)
+        for name, d in diffs.items()
+    }
 
 
 if __name__ == "__main__":

@@ -19,8 +19,8 @@ process's plus the workers' twin runs), our LM / scipy lsmr / scipy exact:
 
     test case (mismatch.yaml, 2.5 s, 2 kg):  Jacobians 17 / 13 / 14, residual runs 54 / 12 /
         13, CPU 25.1 / 16.2 / 17.8 s, residual variance 1.610 / 0.978 / 0.978
-    designed experiment (identification.yaml, 10 s): Jacobians 13 / 12, residual runs 32 /
-        11, CPU 76.8 / 64.2 s, residual variance 2.193 / 1.392
+    designed experiment (identification.yaml, 10 s): Jacobians 13 / 12 / 16, residual runs
+        32 / 11 / 15, CPU 76.8 / 64.2 / 115.9 s, residual variance 2.193 / 1.392 / 1.392
 
 all values within the issue's tolerances with each; scipy's reaches a lower cost (the LM
 stopped where no step of its own lowered the cost). ``x_scale=1.0`` (the scaled variables
