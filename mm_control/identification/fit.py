@@ -11,7 +11,7 @@ touch only its own residuals), assembled sparse. Those runs are the cost of the 
 are independent: ``mapper`` runs them on the sweeps' process pool. It stops when a step lowers
 the cost by less than ``FTOL`` of it.
 
-Why scipy's and not a Levenberg-Marquardt of our own (the fit's optimiser until measured):
+Why scipy's and not a Levenberg-Marquardt of our own (measured against one, since deleted):
 with the variables scaled by the Jacobian's columns scipy's trust region follows the narrow
 valley of the correlated parameters, and it needs one residual run per iteration where the
 LM's line search spent three. Measured (bench/bench_fit_methods.py, -j 2, CPU = this
