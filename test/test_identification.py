@@ -188,4 +188,6 @@ def test_bad_options_are_one_clear_error(recorded, capsys):
     assert "no plant parameter" in capsys.readouterr().err
     assert main(["identify", str(real), "--segment", "2:1"]) == 2
     assert "T0 < T1" in capsys.readouterr().err
+    assert main(["identify", str(real), "--round-trip", "no_such_scenario.yaml"]) == 2
+    assert "--round-trip" in capsys.readouterr().err
     assert math.isfinite(1.0)
