@@ -163,11 +163,17 @@ class Evaluator:
         return self.jacobian(self.full(x), self.free_globals)
 
     def solve(
-        self, free_globals: list[int], max_nfev: int, verbose: int, tr_solver: str = "lsmr"
+        self,
+        free_globals: list[int],
+        max_nfev: int,
+        verbose: int,
+        tr_solver: str = "lsmr",
+        ftol: float = FTOL,
     ) -> Any:
         """Minimise over ``free_globals`` and the locals, from ``z_full``, with scipy's
         least_squares (trust-region reflective, bounds, variables scaled by the Jacobian's
-        columns; ``max_nfev`` residual evaluations); keeps the optimum in ``z_full``.
+        columns; ``max_nfev`` residual evaluations, ``ftol`` its relative cost tolerance);
+        keeps the optimum in ``z_full``.
         ``tr_solver``: "lsmr" (the sparse Jacobian) or "exact" (dense: small problems)."""
         self.free_globals = free_globals
         if tr_solver not in ("lsmr", "exact"):
@@ -184,7 +190,7 @@ class Evaluator:
             tr_solver=tr_solver,
             x_scale="jac",
             max_nfev=max_nfev,
-            ftol=FTOL,
+            ftol=ftol,
             xtol=1e-8,
             gtol=1e-8,
             verbose=verbose,

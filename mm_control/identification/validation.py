@@ -29,7 +29,10 @@ from mm_sim.model.params import PlantParams
 
 HORIZONS = (0.1, 0.5)  # s
 LEAD_IN = 0.05  # s of data before each start from which the twin's state is estimated
-STATE_NFEV = 5
+# the state estimate (residual evaluations, cost tolerance): cheap (a Jacobian is four twin
+# runs), so run to convergence rather than to the fit's tolerance
+STATE_NFEV = 20
+STATE_FTOL = 1e-8
 
 
 def _windows(runs: list[MeasuredRun], segments: list[Segment], lead: int, n: int, cpt: int):
@@ -61,7 +64,7 @@ def prediction_errors(
         return {"horizon_s": horizon, "predictions": 0}
     problem = Problem(runs, windows, [], params, list(payloads), fit_rows=lead)
     ev = Evaluator(problem, mapper, workers)
-    ev.solve([], STATE_NFEV, 0)
+    ev.solve([], STATE_NFEV, 0, ftol=STATE_FTOL)
     preds = problem.predictions([ev.z_full], mapper, workers)[0]
     err = np.concatenate([(p - m)[lead:] for p, m in zip(preds, problem.measured, strict=True)])
     err = err[np.all(np.isfinite(err), axis=1)]
@@ -94,7 +97,7 @@ def payload_on(
 
     windows = windows_of(runs, segments, window, params.transmission.counts_per_turn)
     problem = Problem(runs, windows, fit_parameters([PAYLOAD], params, initial), params, initial)
-    fit = fit_problem(problem, mapper, workers, max_nfev=10)
+    fit = fit_problem(problem, mapper, workers)
     return [fit.values[p.label] for p in problem.params]
 
 
