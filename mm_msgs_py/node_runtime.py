@@ -232,6 +232,16 @@ class ProcessSpinner:
                 executor.shutdown()
 
 
+def _apply_realtime_settings(nodes: Sequence[Any]) -> None:
+    """The process's real-time settings (``realtime_settings``), from its nodes' parameters."""
+    from mm_msgs_py import realtime_settings as rt
+
+    owners = [n for n in nodes if getattr(n, "realtime_settings", None) is not None]
+    settings = rt.combined(n.realtime_settings for n in owners)
+    if settings.active:
+        rt.report(settings, owners[0].get_logger())
+
+
 def run_node(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """Init rclpy with ``args`` (None: sys.argv), build the node, spin it to the end."""
     return run_nodes([node_factory], args)
@@ -299,6 +309,7 @@ def run_nodes(
         gc.collect()
         gc.freeze()
         executor = ProcessSpinner(nodes, bus)
+        _apply_realtime_settings(nodes)  # (this thread spins: its timer thread inherits)
         executor.spin()
     except (ParameterError, ParameterException) as err:  # (rclpy's: a value of another type)
         print(f"[mm_arm] configuration error: {err}", file=sys.stderr)

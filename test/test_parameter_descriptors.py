@@ -29,6 +29,8 @@ from mm_control.nodes.planner_node import PlannerNode  # noqa: E402
 from mm_control.nodes.tracking_node import TrackingNode  # noqa: E402
 from mm_msgs_py.dotted import flatten  # noqa: E402
 from mm_msgs_py.parameters import is_ros_parameter, unknown_overrides  # noqa: E402
+from mm_msgs_py.realtime_settings import DESCRIPTIONS  # noqa: E402
+from mm_msgs_py.realtime_settings import PARAMETERS as REALTIME  # noqa: E402
 from mm_msgs_py.units import Transmission  # noqa: E402
 from mm_msgs_py.validation import spec_of  # noqa: E402
 from mm_sim.model.params import InitialConditions, LinkParams, PlantParams  # noqa: E402
@@ -77,8 +79,11 @@ def test_the_plant_describes_every_parameter_and_only_payload_and_faults_are_set
 ):
     plant = PlantNode(namespace=namespace)
     d = described(executor, plant)
-    assert sorted(d) == sorted([*PARAMETERS, *PHYSICS])
+    assert sorted(d) == sorted([*PARAMETERS, *PHYSICS, *REALTIME])
     for name, descriptor in d.items():
+        if name in REALTIME:  # thread_priority, ...: read-only, described
+            assert descriptor.read_only and descriptor.description == DESCRIPTIONS[name], name
+            continue
         if name in PHYSICS:  # every physical parameter: read-only, with its field's range
             assert descriptor.read_only and bounds(descriptor) is not None, name
             continue
@@ -96,6 +101,7 @@ def test_the_plant_describes_every_parameter_and_only_payload_and_faults_are_set
     assert len(d["counts_per_turn"].integer_range) == 1  # (a whole number's)
     assert bounds(d["counts_per_turn"]) == (1, 10_000_000)
     assert bounds(d["seed"]) == (0, INT64_MAX)
+    assert bounds(d["thread_priority"]) == (0, 99)
     assert bounds(d["peer_timeout"]) == (0.0, float("inf"))
     assert d["peer_timeout"].additional_constraints == "> 0"
     assert d["mode"].additional_constraints == "one of lockstep, realtime"

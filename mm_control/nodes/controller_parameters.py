@@ -24,6 +24,7 @@ from mm_control.laws.controller_config import (
 )
 from mm_control.laws.plugins import is_plugin_path
 from mm_msgs_py.parameters import declare, declare_config, finish_parameters, read_config
+from mm_msgs_py.realtime_settings import declare_realtime
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
 from mm_sim.model.params import PlantParams
@@ -105,6 +106,7 @@ def declare_and_read(node: Any) -> ControllerSettings:
     every = node.get_parameter("state_decimation").value
     if not isinstance(every, int) or not 1 <= every <= 10**6:
         raise ParameterError(f"state_decimation = {every!r} is not a whole number in [1, 1e6]")
+    declare_realtime(node)  # thread_priority, cpu_affinity, ...: applied by run_nodes
     finish_parameters(node)  # ranges and read-only for `ros2 param describe`; typos warned
     return ControllerSettings(
         config, model_params, float(period), transmission, float(max_age), every

@@ -1,7 +1,7 @@
 """``mm_arm up``: the whole graph as separate processes, running until Ctrl-C.
 
-    mm_arm up [--realtime] [--ns NAME] [--record OUT] [--params-file FILE ...]
-              [--without NODE ...] [--log-dir DIR] [--timeout S]
+    mm_arm up [--realtime [--rt-priority N | --no-rt]] [--ns NAME] [--record OUT]
+              [--params-file FILE ...] [--without NODE ...] [--log-dir DIR] [--timeout S]
 
 Starts ``mm_plant`` (config/plant.yaml), ``mm_planner``, ``mm_tracking_controller`` and
 ``mm_balancing_controller`` (config/controllers.yaml) and, with ``--record OUT``,
@@ -13,7 +13,9 @@ stops them in order; each gets SIGTERM should this process die). The shipped fil
 recorder: ``min_feedback_subscribers``) before sample 0, so none misses the start.
 ``--realtime`` gives the plant ``mode:=realtime`` and ``wait_for_peers:=true`` (sample 0
 waits for the controllers; without it a real-time plant publishes from the start) and the
-controllers ``max_feedback_age`` as ``mm_arm run --realtime`` does. ``--without NODE``
+controllers ``max_feedback_age`` as ``mm_arm run --realtime`` does, and the plant and both
+controllers their real-time settings (``realtime.realtime_parameters``: ``thread_priority``
+``--rt-priority N``, default 50, ``lock_memory``; ``--no-rt``: none). ``--without NODE``
 (planner or a controller) does not start that node: a process of the user's stands in on its
 topics (any node name), and start-up waits for it as for the shipped one.
 
@@ -52,7 +54,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mm_control.runs.realtime import REALTIME_MAX_FEEDBACK_AGE
+from mm_control.runs.realtime import (
+    REALTIME_MAX_FEEDBACK_AGE,
+    REALTIME_THREAD_PRIORITY,
+    realtime_parameters,
+)
 from mm_control.runs.scenario_file import config_dir
 from mm_msgs_py import topics
 
@@ -125,6 +131,7 @@ def node_args(
     realtime: bool = False,
     record: Path | None = None,
     extra: Mapping[str, Any] | None = None,
+    rt_priority: int = 0,
 ) -> list[str]:
     """``--ros-args ...`` of one node: the namespace, its shipped file, the defaults, the user's
     files, then what ``--realtime`` (and ``extra``, e.g. a control period) sets."""
@@ -141,6 +148,8 @@ def node_args(
             forced = {"mode": "realtime", "wait_for_peers": True, **forced}
     elif node in (TRACKING, BALANCING) and realtime:
         forced = {"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE, **forced}
+    if realtime and node in (PLANT, TRACKING, BALANCING):  # the loop's nodes (a file may differ)
+        defaults.update(realtime_parameters(rt_priority))
     elif node == RECORDER and record is not None:
         defaults["output"] = str(record)
     for name, value in defaults.items():
@@ -309,6 +318,15 @@ def _parser() -> argparse.ArgumentParser:
         "as separate processes; Ctrl-C stops them (plant first, recorder last).",
     )
     ap.add_argument("--realtime", action="store_true", help="plant on the wall clock")
+    ap.add_argument(
+        "--rt-priority",
+        metavar="N",
+        type=int,
+        default=REALTIME_THREAD_PRIORITY,
+        help="--realtime: SCHED_FIFO priority of the plant's and controllers' loop threads "
+        f"(default {REALTIME_THREAD_PRIORITY}; docs/ros_usage.md)",
+    )
+    ap.add_argument("--no-rt", action="store_true", help="--realtime without priorities")
     ap.add_argument("--ns", metavar="NAME", help="namespace of every node (e.g. joint4)")
     ap.add_argument("--record", metavar="OUT", type=Path, help="record a bag to OUT (new)")
     ap.add_argument(
@@ -341,6 +359,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         print(f"mm_arm up: {err}", file=sys.stderr)
         return 2
+    if not 0 <= args.rt_priority <= 99:
+        print(f"mm_arm up: --rt-priority {args.rt_priority} is not in 0..99", file=sys.stderr)
+        return 2
     for path in args.params_file:
         if not path.is_file():
             print(f"mm_arm up: --params-file {path}: no such file", file=sys.stderr)
@@ -370,7 +391,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     record = args.record.resolve() if args.record else None
     procs = []
     for name in names:  # (before rclpy.init: see spawn)
-        ros = node_args(name, namespace, files, args.realtime, record)
+        priority = 0 if args.no_rt else args.rt_priority
+        ros = node_args(name, namespace, files, args.realtime, record, rt_priority=priority)
         procs.append(spawn(name, [sys.executable, "-m", MODULES[name], *ros], log_dir))
     mode = "realtime" if args.realtime else "lockstep"
     print(f"mm_arm up: starting {len(procs)} processes ({mode}); logs in {log_dir}", flush=True)

@@ -26,6 +26,22 @@ from mm_control.runs.scenario_file import ScenarioSpec
 
 STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
 REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
+# `mm_arm up --realtime` and `mm_stack -p mode:=realtime`: the loop's nodes (plant, both
+# controllers) at ros2_control's SCHED_FIFO priority, memory locked (docs/ros_usage.md)
+REALTIME_THREAD_PRIORITY = 50
+REALTIME_PRIORITY_THREADS = "executor"
+REALTIME_LOCK_MEMORY = True
+
+
+def realtime_parameters(priority: int) -> dict[str, object]:
+    """The real-time settings the launchers give the loop's nodes (0: none)."""
+    if priority <= 0:
+        return {}
+    return {
+        "thread_priority": priority,
+        "priority_threads": REALTIME_PRIORITY_THREADS,
+        "lock_memory": REALTIME_LOCK_MEMORY,
+    }
 
 
 def _ros_args(params: dict[str, Any], params_file: Path | None = None) -> list[str]:

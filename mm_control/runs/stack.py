@@ -1,6 +1,7 @@
 """``mm_stack``: the joint's whole stack as separate nodes in one process, on one executor.
 
-    mm_stack [--record DIR] [--no-planner] [--no-intra-process] [--ros-args ...]
+    mm_stack [--record DIR] [--no-planner] [--no-intra-process] [--rt-priority N | --no-rt]
+             [--ros-args ...]
     ros2 run mm_arm mm_stack --ros-args --params-file config/plant.yaml \
         --params-file config/controllers.yaml -p mode:=realtime
 
@@ -21,6 +22,10 @@ bus (``mm_msgs_py.intra_process``, what rclcpp's intra-process communication doe
 to the middleware only when someone outside listens; ``--no-intra-process`` sends them over
 the middleware between the nodes too.
 
+With ``-p mode:=realtime`` on the command line (or ``--rt-priority N``) the process's executor
+thread runs at SCHED_FIFO priority 50 (N) with its memory locked (``mm_msgs_py.realtime_settings``;
+``--no-rt``: neither).
+
 The stack ends on SIGINT/SIGTERM, or when the plant reaches its ``duration``; each node's
 published counts are printed, as the standalone nodes do. A configuration error of any node
 names it and exits 2 before anything spins.
@@ -36,6 +41,8 @@ from typing import Any
 from mm_control.nodes.balancing_node import BalancingNode
 from mm_control.nodes.planner_node import PlannerNode
 from mm_control.nodes.tracking_node import TrackingNode
+from mm_control.runs.bringup import yaml_scalar
+from mm_control.runs.realtime import REALTIME_THREAD_PRIORITY, realtime_parameters
 from mm_msgs_py.node_runtime import run_nodes
 from mm_sim.node.plant_node import PlantNode
 
@@ -53,6 +60,15 @@ def stack_factories(
     return factories if recorder is None else [*factories, recorder]
 
 
+def realtime_requested(ros_args: Sequence[str]) -> bool:
+    """Whether the command line sets the plant's ``mode`` to realtime (``-p mode:=realtime``,
+    ``-p mm_plant:mode:=realtime``); a params file's mode is not looked at."""
+    return any(
+        a.split(":=", 1)[0].rsplit(":", 1)[-1] == "mode" and a.endswith(":=realtime")
+        for a in ros_args
+    )
+
+
 def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
     """``mm_stack``'s command line; ``recorder_class`` builds ``mm_recorder`` (the bags room
     holds it, above this one: the executable's entry point in ``mm_control.cli`` passes it)."""
@@ -67,7 +83,22 @@ def main(argv: Sequence[str] | None, recorder_class: Any) -> int:
         action="store_true",
         help="send the per-sample topics between the nodes over the middleware too",
     )
+    ap.add_argument(
+        "--rt-priority",
+        metavar="N",
+        type=int,
+        help="SCHED_FIFO priority of the process's executor thread (default: "
+        f"{REALTIME_THREAD_PRIORITY} with -p mode:=realtime on the command line, else none)",
+    )
+    ap.add_argument("--no-rt", action="store_true", help="no real-time priority")
     args = ap.parse_args(own)
+    if args.rt_priority is not None and not 0 <= args.rt_priority <= 99:
+        ap.error(f"--rt-priority {args.rt_priority} is not in 0..99")
+    priority = args.rt_priority
+    if priority is None:
+        priority = REALTIME_THREAD_PRIORITY if realtime_requested(ros_args) else 0
+    for name, value in realtime_parameters(0 if args.no_rt else priority).items():
+        ros_args = [*(ros_args or ["--ros-args"]), "-p", f"{name}:={yaml_scalar(value)}"]
     recorder = None
     if args.record is not None:
         from rclpy.parameter import Parameter

@@ -122,6 +122,8 @@ def timing_status(
             "samples_published": samples_published,
             "feedback_published": feedback_published,
             topics.TIME_ORIGIN_KEY: stepping.time_origin_ns,
+            # real time: this window's fresh fractions, latencies, periods (timing_window)
+            **(stepping.window.take() if hasattr(stepping, "window") else {}),
         },
     )
 

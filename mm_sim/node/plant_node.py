@@ -53,6 +53,7 @@ from mm_msgs_py.node_runtime import (
 )
 from mm_msgs_py.parameters import declare, finish_parameters
 from mm_msgs_py.qos import publisher_qos_for, qos_for
+from mm_msgs_py.realtime_settings import declare_realtime
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.model.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
 from mm_sim.model.params import InitialConditions
@@ -116,6 +117,7 @@ class PlantNode(Node):
         values = {name: typed_value(name, self.get_parameter(name).value) for name in PARAMETERS}
         values.update({name: self.get_parameter(name).value for name in PHYSICS})
         self.params, initial = plant_config(values)
+        declare_realtime(self)  # thread_priority, cpu_affinity, ...: applied by run_nodes
         finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.mode: str = values["mode"]
         self.duration: float = float(values["duration"])

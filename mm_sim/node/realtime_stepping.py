@@ -17,6 +17,7 @@ from typing import Any
 
 from mm_msgs_py.node_runtime import LogThrottle, without_timer_info
 from mm_sim.node.lockstep_stepping import Stepping
+from mm_sim.node.timing_window import TimingWindow
 
 MAX_CATCHUP = 20  # most periods integrated in one late tick
 COMMAND_HISTORY = 256  # commands kept per motor (one a period) for a catch-up
@@ -41,6 +42,7 @@ class RealtimeStepping(Stepping):
         self.start_wall = 0.0  # monotonic time of sample 0
         self._timer: Any = None
         self._overrun_log = LogThrottle(5.0)
+        self.window = TimingWindow(period)  # what plant/diagnostics reports per window
 
     def start(self) -> None:
         now = time.monotonic()
@@ -54,13 +56,15 @@ class RealtimeStepping(Stepping):
         self.node.publish_sample()
 
     def sample_out(self, resend: bool) -> None:
-        """(Nothing to do: real time never waits for an answer.)"""
+        """(Real time never waits for an answer: the window notes when it went out.)"""
+        self.window.sample_sent(time.monotonic())
 
     def sample_released(self) -> None:
         """(Nothing to do.)"""
 
     def on_command(self, motor: int, volts: float, arrived: float) -> None:
         self.commands[motor].append((arrived, volts))
+        self.window.command(motor, arrived)
 
     def after_emit(self, answerable: bool) -> None:
         """(A lost sample is simply not answered: the next tick comes on the clock.)"""
@@ -94,9 +98,12 @@ class RealtimeStepping(Stepping):
                     f"real time overrun: {due} periods behind" + self._overrun_log.and_more()
                 )
             due = MAX_CATCHUP
+        fresh = [True, True]
         for motor, commands in enumerate(self.commands):
             if now - commands[-1][0] > period * 1.5:  # the newest command is old
                 self.late_commands[motor] += 1
+                fresh[motor] = False
+        self.window.tick(due, (fresh[0], fresh[1]))
         for step in range(due):
             if step == due - 1 and not behind:
                 wall = now

@@ -1,0 +1,178 @@
+"""Real-time settings of the loop's nodes (``thread_priority``, ``cpu_affinity``,
+``lock_memory``, ``priority_threads``): checked, applied at start or named in one warning with
+the node running on, the launchers' defaults; and the plant's per-window timing diagnostics,
+which add up. (Rates and latencies are bench/bench_realtime.py's.)"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mm_control.runs import bringup
+from mm_control.runs.stack import realtime_requested
+from mm_msgs_py.node_runtime import published_counts_in
+from mm_msgs_py.realtime_settings import (
+    OFF,
+    RealtimeSettings,
+    combined,
+    priority_targets,
+)
+from mm_msgs_py.validation import ParameterError
+from mm_sim.node.timing_window import TimingWindow, quantile
+
+rclpy = pytest.importorskip("rclpy")
+
+PLANT = [sys.executable, "-m", "mm_sim.node.plant_node", "--ros-args"]
+REALTIME_PLANT = ["-p", "mode:=realtime", "-p", "wait_for_peers:=false"]
+
+
+def test_bad_settings_get_one_clear_error():
+    for bad, word in (
+        ({"thread_priority": 100}, "thread_priority"),
+        ({"thread_priority": -1}, "thread_priority"),
+        ({"cpu_affinity": (0, -2)}, "cpu_affinity"),
+        ({"priority_threads": "all"}, "priority_threads"),
+    ):
+        with pytest.raises(ParameterError, match=word):
+            RealtimeSettings(**bad)
+    assert not OFF.active and RealtimeSettings(thread_priority=1).active
+
+
+def test_one_process_takes_the_highest_priority_the_union_of_cores_and_any_lock():
+    plant = RealtimeSettings(80, (1,), False, "middleware")
+    controller = RealtimeSettings(50, (0,), True)
+    both = combined([plant, controller, OFF])
+    assert both == RealtimeSettings(80, (0, 1), True, "middleware")
+    assert combined([OFF, OFF]) == OFF
+
+
+def test_the_priority_threads_are_the_executor_the_receive_threads_or_all():
+    names = {10: "python", 11: "dds.shm.wdog", 12: "dds.shm.7001", 13: "dds.udp.7400", 14: "x"}
+    assert priority_targets("executor", 10, names) == [10]
+    assert priority_targets("middleware", 10, names) == [10, 12, 13]
+    assert sorted(priority_targets("process", 10, names)) == [10, 11, 12, 13, 14]
+
+
+def test_the_window_counts_add_up_and_its_latencies_are_in_periods():
+    w = TimingWindow(0.001)
+    w.sample_sent(1.0)
+    w.command(0, 1.0002)  # 0.2 periods after the sample
+    w.command(1, 1.0009)
+    w.tick(1, (True, True))
+    w.sample_sent(1.001)
+    w.tick(3, (True, False))  # a late tick: 3 periods at once, one sample out
+    w.sample_sent(1.004)
+    out = w.take()
+    assert out["window_ticks"] == 2 and out["window_integrated_periods"] == 4
+    assert out["window_published_samples"] == 3  # (sample 0 went out before the first tick)
+    assert out["window_fresh_micro_fraction"] == 1.0
+    assert out["window_fresh_macro_fraction"] == 0.5
+    assert out["window_micro_latency_p50_periods"] == pytest.approx(0.2, abs=1e-9)
+    assert out["window_macro_latency_max_periods"] == pytest.approx(0.9, abs=1e-9)
+    assert w.take()["window_ticks"] == 0  # a new window
+    assert quantile([1.0, 2.0, 3.0, 4.0], 0.5) == 2.5 and math.isnan(quantile([], 0.5))
+
+
+def test_up_realtime_gives_the_loop_nodes_priority_50_and_no_rt_none():
+    for node in (bringup.PLANT, bringup.TRACKING, bringup.BALANCING):
+        args = bringup.node_args(node, realtime=True, rt_priority=50)
+        assert "thread_priority:=50" in args and "lock_memory:=true" in args, node
+        assert "thread_priority" not in " ".join(bringup.node_args(node, realtime=True))
+        assert "thread_priority" not in " ".join(
+            bringup.node_args(node, realtime=False, rt_priority=50)
+        )
+    assert "thread_priority" not in " ".join(
+        bringup.node_args(bringup.PLANNER, realtime=True, rt_priority=50)
+    )
+    assert realtime_requested(["--ros-args", "-p", "mode:=realtime"])
+    assert realtime_requested(["--ros-args", "-p", "mm_plant:mode:=realtime"])
+    assert not realtime_requested(["--ros-args", "-p", "mode:=lockstep"])
+
+
+def run_plant(extra: list[str], seconds: float = 4.0, prefix: list[str] = ()) -> tuple[str, list]:
+    """Run a real-time plant alone ``seconds`` s; (its output, the scheduling of its threads
+    (tid, name, policy, priority) seen while it ran)."""
+    proc = subprocess.Popen(
+        [*prefix, *PLANT, *REALTIME_PLANT, *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    threads = []
+    try:
+        time.sleep(seconds)
+        for task in Path(f"/proc/{proc.pid}/task").iterdir():
+            tid = int(task.name)
+            try:
+                policy, prio = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+                threads.append((tid, (task / "comm").read_text().strip(), policy, prio))
+            except OSError:
+                continue
+    finally:
+        proc.send_signal(2)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out[-2000:]
+    return out, threads
+
+
+def test_a_priority_is_applied_to_the_executor_thread_or_warned_about(tmp_path):
+    out, threads = run_plant(["-p", "thread_priority:=40", "-p", "cpu_affinity:=[0]"])
+    counts = published_counts_in(out)
+    assert counts and counts["/motors/feedback"] > 100, out[-2000:]  # it ran
+    main = next(t for t in threads if t[0] == min(t[0] for t in threads))
+    if "real time refused" in out:  # (a container, no CAP_SYS_NICE)
+        assert "thread_priority 40" in out and out.count("real time refused") == 1
+    else:
+        assert "real time: cpu_affinity [0], thread_priority 40" in out, out[-2000:]
+        assert main[2:] == (os.SCHED_FIFO, 40)
+        # the receive threads stay normal with priority_threads = executor
+        dds = [t for t in threads if t[1].startswith("dds.shm.7")]
+        assert dds and all(t[2] == os.SCHED_OTHER for t in dds)
+
+
+@pytest.mark.skipif(shutil.which("setpriv") is None, reason="needs setpriv (util-linux)")
+def test_what_the_kernel_refuses_is_named_in_one_warning_and_the_node_runs_on():
+    # without CAP_SYS_NICE / CAP_IPC_LOCK (RLIMIT_RTPRIO 0 here: the priority is refused; a
+    # memory lock of a whole process is above the default 8 MB RLIMIT_MEMLOCK), a core this
+    # machine does not have
+    caps = "-sys_nice,-ipc_lock"
+    prefix = ["setpriv", f"--inh-caps={caps}", f"--bounding-set={caps}"]
+    prefix += ["prlimit", "--rtprio=0", "--memlock=65536", "--"]
+    missing = (os.cpu_count() or 1) + 3
+    out, threads = run_plant(
+        [
+            "-p",
+            "thread_priority:=50",
+            "-p",
+            f"cpu_affinity:=[0, {missing}]",
+            "-p",
+            "lock_memory:=true",
+        ],
+        prefix=prefix,
+    )
+    warnings = [line for line in out.splitlines() if "real time refused" in line]
+    assert len(warnings) == 1, out[-2000:]
+    (warning,) = warnings
+    assert "thread_priority 50" in warning and f"cpu_affinity [{missing}]" in warning
+    assert "lock_memory" in warning
+    assert "real time: cpu_affinity [0]" in out  # what could be applied was
+    assert all(t[2] == os.SCHED_OTHER for t in threads)
+    counts = published_counts_in(out)
+    assert counts and counts["/motors/feedback"] > 100, out[-2000:]
+
+
+def test_a_bad_priority_is_a_configuration_error():
+    proc = subprocess.run(
+        [*PLANT, *REALTIME_PLANT, "-p", "thread_priority:=120"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "thread_priority" in proc.stderr
