@@ -105,7 +105,7 @@ def percentiles(latency: np.ndarray) -> str:
 
 
 # --- the floor: a 3-process ping-pong ------------------------------------------------------
-def floor_role(role: str, period: float, seconds: float, peers: list[int]) -> int:
+def floor_role(role: str, period: float, seconds: float, peers: list[int], rt: Any = None) -> int:
     """One process of the floor: ``echo_a`` / ``echo_b`` answer ``floor/ping`` on their own
     ``floor/pong_*`` until SIGINT; ``pinger`` stamps sample k at k T on a wall-clock timer
     (only the newest after a late tick), measures ``seconds`` once both echoes answered, and
@@ -121,6 +121,10 @@ def floor_role(role: str, period: float, seconds: float, peers: list[int]) -> in
     node = rclpy.create_node(f"floor_{role}")
     executor = cheapest_executor()
     executor.add_node(node)
+    if rt is not None and rt.active:  # as run_nodes does: before the first spin
+        from mm_msgs_py.realtime_settings import report
+
+        report(rt, node.get_logger())
     period_ns = round(period * 1e9)
     if role != "pinger":
         pub = node.create_publisher(Header, f"floor/pong_{role[-1]}", STREAM_QOS)
@@ -193,9 +197,10 @@ def floor_role(role: str, period: float, seconds: float, peers: list[int]) -> in
     return 0
 
 
-def run_floor(period: float, seconds: float, out: Path) -> dict[str, Any]:
-    """Start the two echoes and the pinger (own sessions, logs in OUT), return its result."""
-    me = [sys.executable, str(Path(__file__).resolve()), "--period", str(period)]
+def run_floor(period: float, seconds: float, out: Path, rt: list[str] = ()) -> dict[str, Any]:
+    """Start the two echoes and the pinger (own sessions, logs in OUT), return its result;
+    ``rt``: the real-time options the graph's loop nodes get (--rt-priority ...)."""
+    me = [sys.executable, str(Path(__file__).resolve()), "--period", str(period), *rt]
     echoes = [bringup.spawn(f"floor_{n}", [*me, "--role", f"echo_{n}"], out) for n in ("a", "b")]
     pids = ",".join(str(p.proc.pid) for p in echoes)
     pinger = bringup.spawn(
@@ -215,7 +220,9 @@ def run_floor(period: float, seconds: float, out: Path) -> dict[str, Any]:
 
 
 # --- the graph -----------------------------------------------------------------------------
-def stack_command(period: float, bag: Path, writer: str = "auto") -> list[str]:
+def stack_command(
+    period: float, bag: Path, writer: str = "auto", rt: dict[str, Any] | None = None
+) -> list[str]:
     """``mm_stack`` (one process, every node) with the same parameters; SystemExit if it is
     not there yet."""
     if importlib.util.find_spec("mm_control.runs.stack") is None:
@@ -235,7 +242,7 @@ def stack_command(period: float, bag: Path, writer: str = "auto") -> list[str]:
         ]
     )
     cfg = config_dir()
-    args = [*head, "--record", str(bag), "--ros-args"]
+    args = [*head, "--record", str(bag), "--no-rt", "--ros-args"]
     args += [
         "--params-file",
         str(cfg / "plant.yaml"),
@@ -255,6 +262,8 @@ def stack_command(period: float, bag: Path, writer: str = "auto") -> list[str]:
         },
         bringup.RECORDER: {"writer": writer},
     }
+    for node in (bringup.PLANT, bringup.TRACKING, bringup.BALANCING):
+        params[node].update(rt or {})
     for node, values in params.items():
         args += [
             a for k, v in values.items() for a in ("-p", f"{node}:{k}:={bringup.yaml_scalar(v)}")
@@ -263,10 +272,19 @@ def stack_command(period: float, bag: Path, writer: str = "auto") -> list[str]:
 
 
 def start_graph(
-    period: float, bag: Path, out: Path, stack: bool, writer: str = "auto"
+    period: float,
+    bag: Path,
+    out: Path,
+    stack: bool,
+    writer: str = "auto",
+    rt: dict[str, Any] | None = None,
 ) -> list[bringup.NodeProcess]:
+    """``rt``: the real-time parameters of the plant and both controllers (thread_priority,
+    priority_threads, lock_memory, cpu_affinity per node: {node: [cores]})."""
+    rt = dict(rt or {})
+    cores = rt.pop("cpu_affinity", {})
     if stack:
-        return [bringup.spawn("mm_stack", stack_command(period, bag, writer), out)]
+        return [bringup.spawn("mm_stack", stack_command(period, bag, writer, rt), out)]
     procs = []
     for name in (
         bringup.RECORDER,
@@ -280,6 +298,10 @@ def start_graph(
             extra["state_decimation"] = 1  # every answer's state: the late measure needs them
         if name == bringup.RECORDER:
             extra["writer"] = writer
+        if name in (bringup.PLANT, bringup.TRACKING, bringup.BALANCING):
+            extra.update(rt)
+            if name in cores:
+                extra["cpu_affinity"] = cores[name]
         ros = bringup.node_args(name, realtime=True, record=bag, extra=extra)
         procs.append(bringup.spawn(name, [sys.executable, "-m", bringup.MODULES[name], *ros], out))
     return procs
@@ -316,6 +338,7 @@ def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> di
     try:
         node = rclpy.create_node("mm_bench_driver")
         goals, plans = goal_channel(node)
+        windows = timing_windows(node)
         took = bringup.wait_until_connected(node, procs, record=True, timeout=90.0)
         clients = {n: AsyncParameterClient(node, n) for n in (bringup.PLANNER, bringup.PLANT)}
         deadline = time.monotonic() + 30.0
@@ -375,7 +398,65 @@ def drive(procs: list[bringup.NodeProcess], seconds: float, period: float) -> di
         "cpu_us": {n: (cpu[n] - cpu0[n]) / periods * 1e6 for n in cpu},
         "plans": len(plans),
         "failures": failures,
+        "windows": [w for w in windows if w["at"] >= t0],
     }
+
+
+def timing_windows(node: Any) -> list[dict[str, Any]]:
+    """The plant's timing status of each ``plant/diagnostics`` message (``at``: monotonic
+    arrival), as the list a subscription on ``node`` appends to."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from mm_msgs_py import topics
+    from mm_msgs_py.qos import qos_for
+
+    windows: list[dict[str, Any]] = []
+
+    def on_diagnostics(msg: Any) -> None:
+        for st in msg.status:
+            if st.name == topics.TIMING_STATUS:
+                values: dict[str, Any] = {"at": time.monotonic()}
+                for kv in st.values:
+                    try:
+                        values[kv.key] = float(kv.value)
+                    except ValueError:
+                        values[kv.key] = kv.value
+                windows.append(values)
+
+    node.create_subscription(
+        DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos_for(topics.DIAGNOSTICS)
+    )
+    return windows
+
+
+def window_summary(windows: list[dict[str, Any]]) -> list[str]:
+    """Lines of the plant's own per-window timing (``mm_sim.node.timing_window``) over the run."""
+    rows = [w for w in windows if w.get("window_ticks", 0) > 0]
+    if not rows:
+        return ["  plant windows: none received"]
+    ticks = sum(w["window_ticks"] for w in rows)
+    integrated = sum(w["window_integrated_periods"] for w in rows)
+    published = sum(w["window_published_samples"] for w in rows)
+    lines = [
+        f"  plant, {len(rows)} windows of 0.1 s: ticks {ticks:.0f}, integrated periods "
+        f"{integrated:.0f}, published samples {published:.0f} (never seen by the controllers "
+        f"{integrated - published:.0f})"
+    ]
+    for motor in ("micro", "macro"):
+        fresh = [w[f"window_fresh_{motor}_fraction"] for w in rows]
+        weighted = sum(
+            f * w["window_integrated_periods"] for f, w in zip(fresh, rows, strict=True)
+        ) / max(integrated, 1)
+        p50 = [w[f"window_{motor}_latency_p50_periods"] for w in rows]
+        p99 = [w[f"window_{motor}_latency_p99_periods"] for w in rows]
+        top = [w[f"window_{motor}_latency_max_periods"] for w in rows]
+        lines.append(
+            f"    {motor}: fresh command {100 * weighted:.3f} % of periods (worst window "
+            f"{100 * min(fresh):.1f} %); latency p50 {float(np.nanmedian(p50)):.2f}, p99 "
+            f"{float(np.nanmedian(p99)):.2f} (worst window {float(np.nanmax(p99)):.2f}), "
+            f"max {float(np.nanmax(top)):.2f} periods"
+        )
+    return lines
 
 
 def analyse(bag: Path, period: float) -> dict[str, Any]:
@@ -428,13 +509,61 @@ def main() -> int:
     )
     ap.add_argument("--out", type=Path, help="bag and logs (default: a new temp dir)")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS_DOMAIN_ID")
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority of the plant's and controllers' loops (and the floor's); 0: off",
+    )
+    ap.add_argument(
+        "--priority-threads",
+        choices=("executor", "middleware", "process"),
+        default="executor",
+        help="which threads get it (mm_msgs_py.realtime_settings)",
+    )
+    ap.add_argument("--no-lock-memory", action="store_true", help="--rt-priority without mlockall")
+    ap.add_argument(
+        "--pin",
+        action="store_true",
+        help="plant on core 1, both controllers on core 0 (the floor: pinger 1, echoes 0)",
+    )
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--peers", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    rt_settings = None
+    if args.rt_priority or args.pin:
+        from mm_msgs_py.realtime_settings import RealtimeSettings
+
+        rt_settings = RealtimeSettings(
+            args.rt_priority,
+            ((1,) if args.role == "pinger" else (0,)) if args.pin else (),
+            bool(args.rt_priority) and not args.no_lock_memory,
+            args.priority_threads,
+        )
     if args.role:
         return floor_role(
-            args.role, args.period, args.seconds, [int(p) for p in args.peers.split(",") if p]
+            args.role,
+            args.period,
+            args.seconds,
+            [int(p) for p in args.peers.split(",") if p],
+            rt_settings,
         )
+    rt_args = ["--rt-priority", str(args.rt_priority), "--priority-threads", args.priority_threads]
+    rt_args += ["--no-lock-memory"] * args.no_lock_memory + ["--pin"] * args.pin
+    rt: dict[str, Any] = {}
+    if rt_settings is not None:
+        rt = {
+            "thread_priority": rt_settings.thread_priority,
+            "priority_threads": rt_settings.priority_threads,
+            "lock_memory": rt_settings.lock_memory,
+        }
+        if args.pin:
+            rt["cpu_affinity"] = {
+                bringup.PLANT: [1],
+                bringup.TRACKING: [0],
+                bringup.BALANCING: [0],
+            }
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     out = (args.out or Path(tempfile.mkdtemp(prefix="mm_bench_rt_"))).resolve()
@@ -446,13 +575,22 @@ def main() -> int:
     load0 = os.getloadavg()
     what = "1 mm_stack process" if args.stack else "5 processes"
     what += f", recorder writer {args.writer}"
+    what += (
+        f", SCHED_FIFO {args.rt_priority} ({args.priority_threads})"
+        if args.rt_priority
+        else ", no priorities"
+    ) + (", pinned" if args.pin else "")
     print(
         f"bench_realtime: T = {args.period * 1e3:g} ms, {args.seconds:g} s, {what}, "
         f"ROS_DOMAIN_ID {args.domain_id}, out {out}; load {load0[0]:.2f} {load0[1]:.2f}",
         flush=True,
     )
-    floor = run_floor(args.period, args.floor_seconds, out) if args.floor_seconds > 0 else None
-    procs = start_graph(args.period, bag, out, args.stack, args.writer)
+    floor = (
+        run_floor(args.period, args.floor_seconds, out, rt_args)
+        if args.floor_seconds > 0
+        else None
+    )
+    procs = start_graph(args.period, bag, out, args.stack, args.writer, rt)
     interrupted = False
     try:
         drove = drive(procs, args.seconds, args.period)
@@ -489,6 +627,8 @@ def main() -> int:
         f"({100 * late[0] / n:.2f} / {100 * late[1] / n:.2f} %), overruns "
         f"{timing.get('overruns', '?')}, watchdog trips {timing.get('watchdog_trips', '?')}"
     )
+    for line in window_summary(drove["windows"]):
+        print(line)
     print(
         "  CPU per period: "
         + ", ".join(

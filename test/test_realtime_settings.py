@@ -65,15 +65,15 @@ def test_the_window_counts_add_up_and_its_latencies_are_in_periods():
     w.sample_sent(1.0)
     w.command(0, 1.0002)  # 0.2 periods after the sample
     w.command(1, 1.0009)
-    w.tick(1, (True, True))
+    w.tick(1, (1, 1))
     w.sample_sent(1.001)
-    w.tick(3, (True, False))  # a late tick: 3 periods at once, one sample out
+    w.tick(3, (3, 1))  # a late tick: 3 periods at once, one sample out
     w.sample_sent(1.004)
     out = w.take()
     assert out["window_ticks"] == 2 and out["window_integrated_periods"] == 4
     assert out["window_published_samples"] == 3  # (sample 0 went out before the first tick)
     assert out["window_fresh_micro_fraction"] == 1.0
-    assert out["window_fresh_macro_fraction"] == 0.5
+    assert out["window_fresh_macro_fraction"] == 0.5  # 2 of the 4 periods
     assert out["window_micro_latency_p50_periods"] == pytest.approx(0.2, abs=1e-9)
     assert out["window_macro_latency_max_periods"] == pytest.approx(0.9, abs=1e-9)
     assert w.take()["window_ticks"] == 0  # a new window

@@ -98,22 +98,24 @@ class RealtimeStepping(Stepping):
                     f"real time overrun: {due} periods behind" + self._overrun_log.and_more()
                 )
             due = MAX_CATCHUP
-        fresh = [True, True]
         for motor, commands in enumerate(self.commands):
             if now - commands[-1][0] > period * 1.5:  # the newest command is old
                 self.late_commands[motor] += 1
-                fresh[motor] = False
-        self.window.tick(due, (fresh[0], fresh[1]))
+        fresh = [0, 0]
         for step in range(due):
             if step == due - 1 and not behind:
                 wall = now
             else:
                 wall = self.start_wall + (node.plant.step_index + 1) * period
-            node.advance(*self.commands_in_force(wall))
+            volts = self.commands_in_force(wall)
+            for motor, commands in enumerate(self.commands):  # (the one in force is first)
+                fresh[motor] += wall - commands[0][0] <= period * 1.5
+            node.advance(*volts)
             if node.finished:
                 return
             if step < due - 1:
                 node.faults.observe(node.plant.feedback)  # measured, never sent
+        self.window.tick(due, (fresh[0], fresh[1]))
         node.publish_sample()
 
     def commands_in_force(self, wall: float) -> tuple[float, float]:

@@ -5,8 +5,10 @@ Per window (the ticks since the last ``plant/diagnostics`` message, 0.1 s of pla
     ticks                   timer callbacks that integrated at least one period
     integrated_periods      periods integrated (a late tick catches up several)
     published_samples       samples sent (one a tick: only the newest after a catch-up)
-    fresh_<motor>_fraction  ticks whose newest command arrived less than 1.5 periods before
-                            (the complement of ``late_<motor>_commands``: fresh + late = ticks)
+    fresh_<motor>_fraction  integrated periods k -> k+1 whose command in force (the newest
+                            received by the period's wall time (k+1) T) arrived at most 1.5
+                            periods before it: a late tick that catches up three periods
+                            counts the first two stale when the commands did not come either
     <motor>_latency_p50/p99/max_periods
                             per command: its arrival - the publication of the last sample
                             sent before it, in periods. An answer to an older sample counts
@@ -60,11 +62,13 @@ class TimingWindow:
         if not math.isnan(self.last_sample_wall):
             self.latency[motor].append((arrived - self.last_sample_wall) / self.period)
 
-    def tick(self, integrated: int, fresh: tuple[bool, bool]) -> None:
+    def tick(self, integrated: int, fresh: tuple[int, int]) -> None:
+        """A tick that integrated ``integrated`` periods, ``fresh`` of them (per motor) with
+        a fresh command."""
         self.ticks += 1
         self.integrated += integrated
-        for motor, ok in enumerate(fresh):
-            self.fresh[motor] += ok
+        for motor, n in enumerate(fresh):
+            self.fresh[motor] += n
 
     def take(self) -> dict[str, Any]:
         """This window's values (``module docstring``) and a new window."""
@@ -75,7 +79,7 @@ class TimingWindow:
         }
         for motor, name in enumerate(MOTORS):
             out[f"window_fresh_{name}_fraction"] = (
-                self.fresh[motor] / self.ticks if self.ticks else math.nan
+                self.fresh[motor] / self.integrated if self.integrated else math.nan
             )
             values = sorted(self.latency[motor])
             out[f"window_{name}_commands"] = len(values)
