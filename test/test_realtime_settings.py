@@ -5,6 +5,7 @@ which add up. (Rates and latencies are bench/bench_realtime.py's.)"""
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import shutil
@@ -176,3 +177,68 @@ def test_a_bad_priority_is_a_configuration_error():
         timeout=60,
     )
     assert proc.returncode == 2 and "thread_priority" in proc.stderr
+
+
+def test_the_plants_timing_windows_add_up_through_a_stall(namespace, executor):
+    """A real-time plant answered by a commander in this process, which stalls 0.2 s: each
+    window's integrated periods are the plant time it covers; every tick published one
+    sample; the catch-up after the stall integrated more periods than it had ticks, with
+    stale commands; fractions and latencies are in range."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.parameter import Parameter
+    from ros_helpers import spin_until
+
+    from mm_msgs_py import topics
+    from mm_msgs_py.qos import qos_for
+    from mm_sim.node.plant_node import PlantNode
+    from mm_sim.node.scripted_demo import ScriptedCommander
+
+    period = 0.002
+    windows: list[tuple[int, dict[str, float]]] = []  # (stamp ns, values)
+    watcher = rclpy.create_node("window_watcher", namespace=namespace)
+
+    def on_diagnostics(msg) -> None:
+        for st in msg.status:
+            if st.name == topics.TIMING_STATUS:
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                values = {kv.key: kv.value for kv in st.values if kv.key.startswith("window_")}
+                windows.append((stamp, {k: float(v) for k, v in values.items()}))
+
+    watcher.create_subscription(
+        DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos_for(topics.DIAGNOSTICS)
+    )
+    plant = PlantNode(
+        namespace=namespace,
+        parameter_overrides=[
+            Parameter("mode", value="realtime"),
+            Parameter("wait_for_peers", value=True),
+            Parameter("min_feedback_subscribers", value=1),
+            Parameter("control_period", value=period),
+            Parameter("watchdog_timeout", value=1.0),
+        ],
+    )
+    commander = ScriptedCommander(lambda t: (1.0, 0.5), namespace=namespace)
+    for node in (watcher, plant, commander):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: len(windows) >= 5, 60.0), "no diagnostics"
+    time.sleep(0.2)  # the process stalls: no tick, no command
+    seen = len(windows)
+    assert spin_until(executor, lambda: len(windows) >= seen + 5, 60.0)
+    origin = plant.stepping.time_origin_ns
+    for (stamp0, _), (stamp1, w) in itertools.pairwise(windows):
+        assert w["window_integrated_periods"] == round((stamp1 - stamp0) * 1e-9 / period)
+        assert w["window_published_samples"] == w["window_ticks"]  # (not the first window)
+        assert w["window_integrated_periods"] >= w["window_ticks"]
+        for motor in ("micro", "macro"):
+            assert 0.0 <= w[f"window_fresh_{motor}_fraction"] <= 1.0
+            if w[f"window_{motor}_commands"]:
+                p50 = w[f"window_{motor}_latency_p50_periods"]
+                assert 0.0 <= p50 <= w[f"window_{motor}_latency_p99_periods"]
+                assert (
+                    w[f"window_{motor}_latency_p99_periods"]
+                    <= (w[f"window_{motor}_latency_max_periods"])
+                )
+    caught_up = [w for _, w in windows if w["window_integrated_periods"] > w["window_ticks"] + 50]
+    assert caught_up, "the stall's catch-up: 0.2 s = 100 periods in few ticks"
+    assert min(w["window_fresh_micro_fraction"] for w in caught_up) < 0.9
+    assert all(stamp >= origin for stamp, _ in windows)
