@@ -278,9 +278,12 @@ def start_graph(
     stack: bool,
     writer: str = "auto",
     rt: dict[str, Any] | None = None,
+    chrt: int = 0,
 ) -> list[bringup.NodeProcess]:
     """``rt``: the real-time parameters of the plant and both controllers (thread_priority,
-    priority_threads, lock_memory, cpu_affinity per node: {node: [cores]})."""
+    priority_threads, lock_memory, cpu_affinity per node: {node: [cores]}); ``chrt``: every
+    process (recorder and planner too) started under ``chrt -f CHRT`` (0: not)."""
+    prefix = ["chrt", "-f", str(chrt)] if chrt else []
     rt = dict(rt or {})
     cores = rt.pop("cpu_affinity", {})
     if stack:
@@ -303,7 +306,8 @@ def start_graph(
             if name in cores:
                 extra["cpu_affinity"] = cores[name]
         ros = bringup.node_args(name, realtime=True, record=bag, extra=extra)
-        procs.append(bringup.spawn(name, [sys.executable, "-m", bringup.MODULES[name], *ros], out))
+        command = [*prefix, sys.executable, "-m", bringup.MODULES[name], *ros]
+        procs.append(bringup.spawn(name, command, out))
     return procs
 
 
@@ -528,9 +532,19 @@ def main() -> int:
         action="store_true",
         help="plant on core 1, both controllers on core 0 (the floor: pinger 1, echoes 0)",
     )
+    ap.add_argument(
+        "--chrt",
+        type=int,
+        default=0,
+        metavar="N",
+        help="start all five processes (planner, recorder too) under chrt -f N, every thread "
+        "(the floor: --rt-priority N, process threads)",
+    )
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--peers", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.chrt:
+        args.rt_priority, args.priority_threads, args.no_lock_memory = args.chrt, "process", True
     rt_settings = None
     if args.rt_priority or args.pin:
         from mm_msgs_py.realtime_settings import RealtimeSettings
@@ -552,7 +566,7 @@ def main() -> int:
     rt_args = ["--rt-priority", str(args.rt_priority), "--priority-threads", args.priority_threads]
     rt_args += ["--no-lock-memory"] * args.no_lock_memory + ["--pin"] * args.pin
     rt: dict[str, Any] = {}
-    if rt_settings is not None:
+    if rt_settings is not None and not args.chrt:
         rt = {
             "thread_priority": rt_settings.thread_priority,
             "priority_threads": rt_settings.priority_threads,
@@ -576,7 +590,9 @@ def main() -> int:
     what = "1 mm_stack process" if args.stack else "5 processes"
     what += f", recorder writer {args.writer}"
     what += (
-        f", SCHED_FIFO {args.rt_priority} ({args.priority_threads})"
+        f", chrt -f {args.chrt} (all five, every thread)"
+        if args.chrt
+        else f", SCHED_FIFO {args.rt_priority} ({args.priority_threads})"
         if args.rt_priority
         else ", no priorities"
     ) + (", pinned" if args.pin else "")
@@ -590,7 +606,7 @@ def main() -> int:
         if args.floor_seconds > 0
         else None
     )
-    procs = start_graph(args.period, bag, out, args.stack, args.writer, rt)
+    procs = start_graph(args.period, bag, out, args.stack, args.writer, rt, args.chrt)
     interrupted = False
     try:
         drove = drive(procs, args.seconds, args.period)
