@@ -6,7 +6,8 @@ controllers; the planner and the recorder stay normal):
 
     thread_priority   SCHED_FIFO priority of the thread that runs the 1 kHz work, 1..99; 0 = off
     cpu_affinity      the cores the process's threads may run on; empty = no change
-    lock_memory       mlockall(MCL_CURRENT | MCL_FUTURE): no page fault in the loop
+    lock_memory       mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT): a page the loop has
+                      touched stays in RAM (no major fault in the loop)
     priority_threads  which threads get the priority (below)
 
 ``priority_threads``:
@@ -23,6 +24,13 @@ They are applied once, by ``node_runtime.run_nodes`` just before the spin (after
 of the process is built: threads the nodes start on their own -- a recorder's bag writer --
 stay normal), from the main thread, which is the executor's. Several nodes in one process
 (``mm_stack``) share it: the highest priority, the union of the cores, a lock if any asks.
+MCL_ONFAULT (Linux >= 4.4; without it where the kernel refuses it): pages are locked as they
+are touched, not all at once when mapped. Without it every later mapping is populated when it
+is made, under the process's memory lock: a 64 MB anonymous map took 200 ms here, ten thread
+starts (8 MB stacks) 50 ms instead of 12, and at the graph's start, when Fast DDS maps the
+shared memory of the peers it has just matched, the plant's loop stalled 25-125 ms (an overrun
+and a watchdog trip, in 3 of 4 runs with the lock, none of 3 without).
+
 What the kernel refuses (no CAP_SYS_NICE and RLIMIT_RTPRIO below the priority, a container,
 a core the machine does not have, RLIMIT_MEMLOCK) is named in one warning and the process
 runs on with what was granted.
@@ -32,6 +40,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import errno
 import os
 import re
 from collections.abc import Iterable, Sequence
@@ -43,7 +52,7 @@ PRIORITY_MAX = 99  # SCHED_FIFO's range on Linux is 1..99
 PRIORITY_THREADS = ("executor", "middleware", "process")
 # Fast DDS's receive threads, by name: dds.shm.<port>, dds.udp.<port> (not dds.shm.wdog)
 MIDDLEWARE_THREADS = re.compile(r"dds\.(shm|udp)\.\d+")
-MCL_CURRENT, MCL_FUTURE = 1, 2
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
 PARAMETERS = ("thread_priority", "cpu_affinity", "lock_memory", "priority_threads")
 
 
@@ -184,7 +193,10 @@ def apply_realtime(settings: RealtimeSettings) -> tuple[list[str], list[str]]:
             applied.append(f"cpu_affinity {sorted(cores)}")
     if settings.lock_memory:
         libc = ctypes.CDLL(None, use_errno=True)
-        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0
+        if failed and ctypes.get_errno() == errno.EINVAL:  # (a kernel before 4.4)
+            failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0
+        if failed:
             err = ctypes.get_errno()
             refused.append(f"lock_memory ({os.strerror(err)}; see RLIMIT_MEMLOCK)")
         else:

@@ -111,6 +111,8 @@ def yaml_scalar(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
+    if isinstance(value, (list, tuple)):  # (cpu_affinity: [0, 1])
+        return "[" + ", ".join(yaml_scalar(v) for v in value) + "]"
     return "'" + str(value).replace("'", "''") + "'"
 
 
