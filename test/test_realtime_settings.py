@@ -20,6 +20,7 @@ from mm_control.runs import bringup
 from mm_control.runs.stack import realtime_requested
 from mm_msgs_py.node_runtime import published_counts_in
 from mm_msgs_py.realtime_settings import (
+    MIDDLEWARE_THREADS,
     OFF,
     RealtimeSettings,
     combined,
@@ -242,3 +243,21 @@ def test_the_plants_timing_windows_add_up_through_a_stall(namespace, executor):
     assert caught_up, "the stall's catch-up: 0.2 s = 100 periods in few ticks"
     assert min(w["window_fresh_micro_fraction"] for w in caught_up) < 0.9
     assert all(stamp >= origin for stamp, _ in windows)
+
+
+def test_a_params_file_for_every_node_sets_them_as_ros2_run_would(tmp_path):
+    params = tmp_path / "rt.yaml"
+    params.write_text(
+        "/**:\n  ros__parameters:\n"
+        "    thread_priority: 30\n    priority_threads: middleware\n    lock_memory: true\n"
+    )
+    out, threads = run_plant(["--params-file", str(params)])
+    counts = published_counts_in(out)
+    assert counts and counts["/motors/feedback"] > 100, out[-2000:]
+    if "real time refused" in out:
+        assert "thread_priority 30" in out
+        return
+    assert "lock_memory, thread_priority 30 (SCHED_FIFO, middleware threads" in out, out[-2000:]
+    receive = [t for t in threads if MIDDLEWARE_THREADS.fullmatch(t[1])]  # dds.shm.7001, ...
+    assert receive and all(t[2:] == (os.SCHED_FIFO, 30) for t in receive), threads
+    assert all(t[2] == os.SCHED_OTHER for t in threads if t[1] == "dds.shm.wdog")
