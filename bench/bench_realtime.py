@@ -446,16 +446,21 @@ def window_summary(windows: list[dict[str, Any]]) -> list[str]:
         f"{integrated:.0f}, published samples {published:.0f} (never seen by the controllers "
         f"{integrated - published:.0f})"
     ]
+    later = rows[10:]  # (after the first second: the start-up's first samples left out)
     for motor in ("micro", "macro"):
         fresh = [w[f"window_fresh_{motor}_fraction"] for w in rows]
         weighted = sum(
             f * w["window_integrated_periods"] for f, w in zip(fresh, rows, strict=True)
         ) / max(integrated, 1)
+        steady = sum(
+            w[f"window_fresh_{motor}_fraction"] * w["window_integrated_periods"] for w in later
+        ) / max(sum(w["window_integrated_periods"] for w in later), 1)
         p50 = [w[f"window_{motor}_latency_p50_periods"] for w in rows]
         p99 = [w[f"window_{motor}_latency_p99_periods"] for w in rows]
         top = [w[f"window_{motor}_latency_max_periods"] for w in rows]
         lines.append(
-            f"    {motor}: fresh command {100 * weighted:.3f} % of periods (worst window "
+            f"    {motor}: fresh command {100 * weighted:.3f} % of periods (after the first "
+            f"second {100 * steady:.3f} %; worst window "
             f"{100 * min(fresh):.1f} %); latency p50 {float(np.nanmedian(p50)):.2f}, p99 "
             f"{float(np.nanmedian(p99)):.2f} (worst window {float(np.nanmax(p99)):.2f}), "
             f"max {float(np.nanmax(top)):.2f} periods"
