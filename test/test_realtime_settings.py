@@ -261,3 +261,13 @@ def test_a_params_file_for_every_node_sets_them_as_ros2_run_would(tmp_path):
     receive = [t for t in threads if MIDDLEWARE_THREADS.fullmatch(t[1])]  # dds.shm.7001, ...
     assert receive and all(t[2:] == (os.SCHED_FIFO, 30) for t in receive), threads
     assert all(t[2] == os.SCHED_OTHER for t in threads if t[1] == "dds.shm.wdog")
+
+
+def test_a_priority_out_of_range_on_the_launchers_command_lines_is_refused(tmp_path, capsys):
+    from mm_control.runs import stack
+
+    assert bringup.main(["--realtime", "--rt-priority", "120", "--log-dir", str(tmp_path)]) == 2
+    assert "--rt-priority 120" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        stack.main(["--rt-priority", "-1"], recorder_class=None)
+    assert stop.value.code == 2
