@@ -527,7 +527,7 @@ def main() -> int:
     )
     ap.add_argument(
         "--priority-threads",
-        choices=("executor", "middleware", "process"),
+        choices=("executor", "middleware", "layered", "process"),
         default="executor",
         help="which threads get it (mm_msgs_py.realtime_settings)",
     )

@@ -15,8 +15,17 @@ controllers; the planner and the recorder stay normal):
     executor     the thread that spins the node (every callback runs there) and the threads it
                  starts from then on: the EventsExecutor's timer thread, started at the first
                  spin, inherits the policy (Linux threads inherit it from their creator)
-    middleware   those and Fast DDS's receive threads (``dds.shm.*``, ``dds.udp.*``: they take
-                 the samples off shared memory / the socket and wake the executor)
+    middleware   those and Fast DDS's user-data receive threads (``dds.shm.<port>``,
+                 ``dds.udp.<port>`` of the domain's user-data ports: they take the samples
+                 off shared memory / the socket and wake the executor). Not the discovery
+                 (metatraffic) ones: at the loop's priority, matching a participant that
+                 joined (a ``ros2 topic echo``) stalled both controllers 0.1-0.3 s (a
+                 watchdog trip, a supervisor stop)
+    layered      those at N and every other thread of the process (discovery, events,
+                 asynchronous writers, rclpy's) at FIFO 1: below the loop, above every normal
+                 task, so a lock one of them holds (a writer's, the participant's: Fast DDS's
+                 mutexes do not inherit priority) is released without waiting for the
+                 machine's other load
     process      every thread of the process, what ``chrt -f N cmd`` does (the middleware's
                  event, discovery and asynchronous-writer threads too)
 
@@ -49,9 +58,13 @@ from typing import Any
 from mm_msgs_py.validation import ParameterError
 
 PRIORITY_MAX = 99  # SCHED_FIFO's range on Linux is 1..99
-PRIORITY_THREADS = ("executor", "middleware", "process")
+PRIORITY_THREADS = ("executor", "middleware", "layered", "process")
+BACKGROUND_PRIORITY = 1  # "layered": every other thread of the process
 # Fast DDS's receive threads, by name: dds.shm.<port>, dds.udp.<port> (not dds.shm.wdog)
-MIDDLEWARE_THREADS = re.compile(r"dds\.(shm|udp)\.\d+")
+MIDDLEWARE_THREADS = re.compile(r"dds\.(shm|udp)\.(\d+)")
+# RTPS well-known ports: 7400 + 250 domain + offset; user data at odd offsets (1 multicast,
+# 11 + 2 participant unicast), discovery (metatraffic) at even ones (0, 10 + 2 participant)
+PORT_BASE, DOMAIN_GAIN = 7400, 250
 MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
 PARAMETERS = ("thread_priority", "cpu_affinity", "lock_memory", "priority_threads")
 
@@ -63,7 +76,7 @@ class RealtimeSettings:
     thread_priority: SCHED_FIFO priority, 0 (off) or 1..99.
     cpu_affinity: core numbers (>= 0) the process may run on; () = no change.
     lock_memory: lock all present and future pages in RAM.
-    priority_threads: executor | middleware | process (module docstring)."""
+    priority_threads: executor | middleware | layered | process (module docstring)."""
 
     thread_priority: int = 0
     cpu_affinity: tuple[int, ...] = ()
@@ -101,7 +114,8 @@ DESCRIPTIONS = {
     "cpu_affinity": "cores this process may run on, e.g. [1]; empty: no change",
     "lock_memory": "mlockall the process's memory at start (no page faults in the loop)",
     "priority_threads": "which threads get thread_priority: executor (the spinning thread and "
-    "its timer thread) | middleware (also Fast DDS's receive threads) | process (all, as chrt)",
+    "its timer thread) | middleware (also Fast DDS's user-data receive threads) | layered "
+    "(those, and every other thread at FIFO 1) | process (all, as chrt)",
 }
 
 
@@ -161,12 +175,31 @@ def thread_names() -> dict[int, str]:
     return out
 
 
-def priority_targets(which: str, main_tid: int, names: dict[int, str]) -> list[int]:
+def is_user_data_receiver(name: str, domain: int) -> bool:
+    """Whether thread ``name`` is a Fast DDS receive thread of a user-data port of ``domain``
+    (not discovery's)."""
+    match = MIDDLEWARE_THREADS.fullmatch(name)
+    if match is None:
+        return False
+    offset = int(match.group(2)) - PORT_BASE - DOMAIN_GAIN * domain
+    return offset > 0 and offset % 2 == 1
+
+
+def ros_domain() -> int:
+    try:
+        return int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    except ValueError:
+        return 0
+
+
+def priority_targets(
+    which: str, main_tid: int, names: dict[int, str], domain: int = 0
+) -> list[int]:
     """The thread ids ``priority_threads`` = ``which`` names (the main thread first)."""
     if which == "process":
         return [main_tid, *(t for t in names if t != main_tid)]
-    if which == "middleware":
-        dds = [t for t, n in names.items() if MIDDLEWARE_THREADS.fullmatch(n)]
+    if which in ("middleware", "layered"):
+        dds = [t for t, n in names.items() if is_user_data_receiver(n, domain) and t != main_tid]
         return [main_tid, *dds]
     return [main_tid]
 
@@ -203,17 +236,25 @@ def apply_realtime(settings: RealtimeSettings) -> tuple[list[str], list[str]]:
             applied.append("lock_memory")
     if settings.thread_priority:
         prio = settings.thread_priority
-        targets = priority_targets(settings.priority_threads, main_tid, names)
+        targets = priority_targets(settings.priority_threads, main_tid, names, ros_domain())
         param = os.sched_param(prio)
         errors = _each_thread(
             {t: names.get(t, "") for t in targets},
             lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
         )
+        rest: dict[int, str] = {}
+        if settings.priority_threads == "layered":  # the others first: none runs above N
+            rest = {t: n for t, n in names.items() if t not in targets}
+            low = os.sched_param(min(BACKGROUND_PRIORITY, prio))
+            errors = _each_thread(rest, lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, low))
+            if errors:
+                refused.append(f"FIFO {low.sched_priority} for the other threads ({errors[0]})")
         what = f"thread_priority {prio} (SCHED_FIFO, {settings.priority_threads} threads"
         if errors:
             refused.append(f"{what}: {errors[0]})")
         else:
-            applied.append(f"{what}: {len(targets)})")
+            others = f", the other {len(rest)} at FIFO {BACKGROUND_PRIORITY}" if rest else ""
+            applied.append(f"{what}: {len(targets)}{others})")
     return applied, refused
 
 

@@ -24,7 +24,9 @@ from mm_msgs_py.realtime_settings import (
     OFF,
     RealtimeSettings,
     combined,
+    is_user_data_receiver,
     priority_targets,
+    ros_domain,
 )
 from mm_msgs_py.validation import ParameterError
 from mm_sim.node.timing_window import TimingWindow, quantile
@@ -56,10 +58,12 @@ def test_one_process_takes_the_highest_priority_the_union_of_cores_and_any_lock(
 
 
 def test_the_priority_threads_are_the_executor_the_receive_threads_or_all():
-    names = {10: "python", 11: "dds.shm.wdog", 12: "dds.shm.7001", 13: "dds.udp.7400", 14: "x"}
-    assert priority_targets("executor", 10, names) == [10]
-    assert priority_targets("middleware", 10, names) == [10, 12, 13]
-    assert sorted(priority_targets("process", 10, names)) == [10, 11, 12, 13, 14]
+    # domain 37: ports 16650 + (0 | 10 + 2p: discovery; 1 | 11 + 2p: user data)
+    names = {10: "python", 11: "dds.shm.wdog", 12: "dds.shm.16661", 13: "dds.udp.16663"}
+    names |= {14: "dds.udp.16660", 15: "dds.udp.16650", 16: "dds.shm.7000", 17: "x"}
+    assert priority_targets("executor", 10, names, 37) == [10]
+    assert priority_targets("middleware", 10, names, 37) == [10, 12, 13]
+    assert sorted(priority_targets("process", 10, names, 37)) == list(range(10, 18))
 
 
 def test_the_window_counts_add_up_and_its_latencies_are_in_periods():
@@ -258,8 +262,11 @@ def test_a_params_file_for_every_node_sets_them_as_ros2_run_would(tmp_path):
         assert "thread_priority 30" in out
         return
     assert "lock_memory, thread_priority 30 (SCHED_FIFO, middleware threads" in out, out[-2000:]
-    receive = [t for t in threads if MIDDLEWARE_THREADS.fullmatch(t[1])]  # dds.shm.7001, ...
+    domain = ros_domain()
+    receive = [t for t in threads if is_user_data_receiver(t[1], domain)]
+    discovery = [t for t in threads if MIDDLEWARE_THREADS.fullmatch(t[1]) and t not in receive]
     assert receive and all(t[2:] == (os.SCHED_FIFO, 30) for t in receive), threads
+    assert discovery and all(t[2] == os.SCHED_OTHER for t in discovery), threads
     assert all(t[2] == os.SCHED_OTHER for t in threads if t[1] == "dds.shm.wdog")
 
 
@@ -271,3 +278,19 @@ def test_a_priority_out_of_range_on_the_launchers_command_lines_is_refused(tmp_p
     with pytest.raises(SystemExit) as stop:
         stack.main(["--rt-priority", "-1"], recorder_class=None)
     assert stop.value.code == 2
+
+
+def test_layered_puts_the_loop_and_its_receive_threads_at_n_and_the_rest_at_1():
+    out, threads = run_plant(["-p", "thread_priority:=45", "-p", "priority_threads:=layered"])
+    assert published_counts_in(out), out[-2000:]
+    if "real time refused" in out:
+        assert "thread_priority 45" in out
+        return
+    main = min(t[0] for t in threads)
+    domain = ros_domain()
+    loop = [t for t in threads if t[0] == main or is_user_data_receiver(t[1], domain)]
+    timer = [t for t in threads if t[0] > main and t not in loop and t[2:] == (os.SCHED_FIFO, 45)]
+    rest = [t for t in threads if t not in loop and t not in timer]
+    assert len(loop) >= 2 and all(t[2:] == (os.SCHED_FIFO, 45) for t in loop), threads
+    assert len(timer) <= 1  # the EventsExecutor's timer thread, started at the first spin
+    assert rest and all(t[2:] == (os.SCHED_FIFO, 1) for t in rest), threads

@@ -29,7 +29,7 @@ REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
 # `mm_arm up --realtime` and `mm_stack -p mode:=realtime`: the loop's nodes (plant, both
 # controllers) at ros2_control's SCHED_FIFO priority, memory locked (docs/ros_usage.md)
 REALTIME_THREAD_PRIORITY = 50
-REALTIME_PRIORITY_THREADS = "middleware"  # the receive threads too (docs/benchmarks.md)
+REALTIME_PRIORITY_THREADS = "layered"  # docs/benchmarks.md#real-time
 REALTIME_LOCK_MEMORY = True
 
 
