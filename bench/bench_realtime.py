@@ -2,7 +2,9 @@
 
     python bench/bench_realtime.py [--seconds 60] [--period 0.001] [--stack]
                                    [--floor-seconds 10] [--writer auto] [--out DIR]
-                                   [--domain-id 77]
+                                   [--domain-id 77] [--rt-priority N]
+                                   [--priority-threads executor|middleware|layered|process]
+                                   [--no-lock-memory] [--pin] [--chrt N]
 
 Starts ``mm_plant``, ``mm_planner``, both controllers and ``mm_recorder`` as separate
 processes with the shipped parameter files, as ``mm_arm up --realtime --record`` does
@@ -32,6 +34,19 @@ recorder last) and prints, from the bag and /proc:
   max tracking error of each move (``mm_control.analysis.analyze``);
 * PASS / MISS against the targets: >= 99.9 % periods answered, no watchdog trip, no
   supervisor trip, every move within 0.5 deg.
+
+* the plant's own per-window timing from ``plant/diagnostics`` (``timing_window``: the fresh
+  command fraction per motor over every integrated period, and after the first second; the
+  command latency p50 / p99 / max in periods; integrated against published periods). This is
+  what the plant saw; the answered periods above rest on the recorder's reception times, which
+  a recorder that falls behind (under ``--chrt`` it runs at the loop's priority and its log
+  times lagged by up to 0.3 s) makes look worse than they were.
+
+``--rt-priority N`` gives the plant and both controllers (and the floor's three processes)
+``thread_priority`` N with ``--priority-threads`` (default executor) and ``lock_memory``
+(``--no-lock-memory``: not); ``--pin``: the plant on core 1, both controllers on core 0 (the
+floor's pinger on 1, its echoes on 0); ``--chrt N``: all five processes under ``chrt -f N``
+(every thread, the planner and the recorder too; the floor at N on every thread).
 
 Next to it, measured in the same run before the graph: the rclpy floor, a 3-process
 ping-pong at the same period (a pinger stamps sample k on a wall-clock timer, two echo
