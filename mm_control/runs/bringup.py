@@ -150,10 +150,10 @@ def node_args(
             forced = {"mode": "realtime", "wait_for_peers": True, **forced}
     elif node in (TRACKING, BALANCING) and realtime:
         forced = {"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE, **forced}
-    if realtime and node in (PLANT, TRACKING, BALANCING):  # the loop's nodes (a file may differ)
-        defaults.update(realtime_parameters(rt_priority))
     elif node == RECORDER and record is not None:
         defaults["output"] = str(record)
+    if realtime and node in (PLANT, TRACKING, BALANCING):  # the loop's nodes (a file may differ)
+        defaults.update(realtime_parameters(rt_priority))
     for name, value in defaults.items():
         args += ["-p", f"{name}:={yaml_scalar(value)}"]
     for path in params_files:
