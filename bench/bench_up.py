@@ -41,6 +41,10 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="listened [s wall]")
     ap.add_argument("--hog", action="store_true", help="a busy Python process beside them")
     ap.add_argument("--no-rt", action="store_true", help="mm_arm up --realtime --no-rt")
+    ap.add_argument(
+        "--params-file", type=Path, action="append", default=[], help="passed to mm_arm up"
+    )
+    ap.add_argument("--listen-after", type=float, default=0.0, help="wait [s] before listening")
     ap.add_argument("--domain-id", type=int, default=79)
     ap.add_argument("--out", type=Path, help="logs (default: a new temp dir)")
     args = ap.parse_args()
@@ -66,6 +70,8 @@ def main() -> int:
             command = [sys.executable, "-m", "mm_control.cli", "up", "--realtime", "--ns", ns]
             command += ["--params-file", str(params), "--log-dir", str(out / ns)]
             command += ["--no-rt"] * args.no_rt
+            for extra in args.params_file:
+                command += ["--params-file", str(extra.resolve())]
             with open(log, "w") as f:
                 proc = subprocess.Popen(command, stdout=f, stderr=subprocess.STDOUT)
             ups.append((ns, proc, log))
@@ -76,6 +82,7 @@ def main() -> int:
                     print(f"{ns}:\n{log.read_text()[-2000:]}")
                 raise SystemExit("bench_up: a graph did not come up")
             time.sleep(0.5)
+        time.sleep(args.listen_after)
         results = listen([ns for ns, _, _ in ups], args.seconds)
     finally:
         for _, p, _ in ups:
