@@ -36,9 +36,9 @@ stay normal), from the main thread, which is the executor's. Several nodes in on
 MCL_ONFAULT (Linux >= 4.4; without it where the kernel refuses it): pages are locked as they
 are touched, not all at once when mapped. Without it every later mapping is populated when it
 is made, under the process's memory lock: a 64 MB anonymous map took 200 ms here, ten thread
-starts (8 MB stacks) 50 ms instead of 12, and at the graph's start, when Fast DDS maps the
-shared memory of the peers it has just matched, the plant's loop stalled 25-125 ms (an overrun
-and a watchdog trip, in 3 of 4 runs with the lock, none of 3 without).
+starts (8 MB stacks) 50 ms instead of 12; at the graph's start, when Fast DDS maps the shared
+memory of the peers it has just matched, the plant overran 25-125 ms with a watchdog trip in 3
+of 4 runs with that lock (docs/benchmarks.md#real-time-settings).
 
 What the kernel refuses (no CAP_SYS_NICE and RLIMIT_RTPRIO below the priority, a container,
 a core the machine does not have, RLIMIT_MEMLOCK) is named in one warning and the process
