@@ -33,6 +33,7 @@ from mm_control.bags.reader import (
     _float_data,
     _layout_series,
     decode_joint_states,
+    find_namespace,
 )
 from mm_control.bags.run_data import BagError
 from mm_msgs_py import topics
@@ -72,25 +73,6 @@ class MeasuredRun:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
 
-def _namespace(names: list[str], namespace: str | None) -> str:
-    if namespace is not None:
-        ns = namespace.strip("/")
-        return "/" + ns if ns else ""
-    suffix = "/" + topics.MOTOR_FEEDBACK
-    found = sorted({n[: -len(suffix)] for n in names if n.endswith(suffix)})
-    if not found:
-        raise BagError(
-            f"no {topics.MOTOR_FEEDBACK} topic in the bag (topics: {sorted(names)}): "
-            "identification needs the motors' feedback"
-        )
-    if len(found) > 1:
-        raise BagError(
-            f"the bag holds several joints (namespaces {[f or '/' for f in found]}): pass "
-            "namespace (--namespace NS)"
-        )
-    return found[0]
-
-
 def _held(log_ns: np.ndarray, values: np.ndarray, until_ns: np.ndarray) -> np.ndarray:
     """The last of ``values`` logged strictly before each of ``until_ns`` (0 before any)."""
     idx = np.searchsorted(log_ns, until_ns, side="left") - 1
@@ -109,7 +91,12 @@ def load_measured(bag_path: str | Path, namespace: str | None = None) -> Measure
     if path.is_dir() and not (path / "metadata.yaml").exists():
         raise BagError(f"bag {path} has no metadata.yaml: run `mm_arm repair {path}` first")
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
-        ns = _namespace([c.topic for c in reader.connections], namespace)
+        ns = find_namespace(
+            [c.topic for c in reader.connections],
+            namespace,
+            topics.MOTOR_FEEDBACK,
+            "identification needs the motors' feedback",
+        )
         wanted: dict[int, str] = {}
         msgtypes: dict[str, str] = {}
         for c in reader.connections:

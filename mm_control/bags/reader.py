@@ -241,20 +241,25 @@ def _relative(topic: str, ns: str, names: Sequence[str] = ()) -> str | None:
     return topic[len(prefix) :] if topic.startswith(prefix) else None
 
 
-def _find_namespace(names: Sequence[str], namespace: str | None) -> str:
+def find_namespace(
+    names: Sequence[str],
+    namespace: str | None,
+    anchor: str = topics.GROUND_TRUTH,
+    needed: str = "the analysis needs the plant's ground truth",
+) -> str:
+    """The namespace of the one joint in a bag with topics ``names``: ``namespace`` as given
+    ("" for the root), else the prefix of the one ``anchor`` topic; BagError (saying what
+    ``needed`` it) if there is none, or several."""
     if namespace is not None:
         ns = namespace.strip("/")
         return "/" + ns if ns else ""
-    suffix = "/" + topics.GROUND_TRUTH
+    suffix = "/" + anchor
     found = sorted({n[: -len(suffix)] for n in names if n.endswith(suffix)})
     if not found:
-        raise BagError(
-            f"no {topics.GROUND_TRUTH} topic in the bag (topics: {sorted(names)}); the analysis "
-            "needs the plant's ground truth"
-        )
+        raise BagError(f"no {anchor} topic in the bag (topics: {sorted(names)}); {needed}")
     if len(found) > 1:
         raise BagError(
-            f"the bag holds several runs (namespaces {[f or '/' for f in found]}): pass "
+            f"the bag holds several joints (namespaces {[f or '/' for f in found]}): pass "
             "namespace (--namespace NS)"
         )
     return found[0]
@@ -306,7 +311,7 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
             f"run `mm_arm repair {path}` first"
         )
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
-        ns = _find_namespace([c.topic for c in reader.connections], namespace)
+        ns = find_namespace([c.topic for c in reader.connections], namespace)
         wanted = {}
         msgtypes: dict[str, str] = {}
         names = [c.topic for c in reader.connections]
