@@ -115,7 +115,9 @@ def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace, tmp_
         # (the scene reaches the live node only once it is matched: discovery, ~3 s)
         assert wait(lambda: viz[0]._scene_pub.get_subscription_count() >= 1, 20.0)
         result = graph.run()
-        assert wait(lambda: len(link_angles(client, topic)) >= viz[0].published, 10.0)
+        # (a live view may drop a frame: the scene's QoS keeps the last 10, and the lockstep
+        # graph runs several times faster than real time; every frame it shows is checked)
+        assert wait(lambda: len(link_angles(client, topic)) >= 0.9 * viz[0].published, 10.0)
     finally:
         graph.shutdown()
         client.close()
@@ -125,7 +127,8 @@ def test_the_live_view_streams_the_scene_of_a_running_graph(ros, namespace, tmp_
         live.stop()
         executor.shutdown()
     angles = link_angles(client, topic)
-    assert len(angles) == viz[0].published >= 100  # 3.5 s at 30 Hz
+    assert viz[0].published >= 100  # 3.5 s at 30 Hz
+    assert 0.9 * viz[0].published <= len(angles) <= viz[0].published
     truth = dict(zip((round(t * 1e9) for t in result.t), result.phi, strict=True))
     compared = [(phi, truth[stamp]) for stamp, phi in angles.items() if stamp in truth]
     assert len(compared) >= len(angles) - 1
