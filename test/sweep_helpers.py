@@ -26,3 +26,31 @@ def write_sweep(tmp_path: Path, body: str, base: str = BASE_SCENARIO) -> Path:
     path = tmp_path / "sweep.yaml"
     path.write_text("scenario: base.yaml\n" + textwrap.dedent(body))
     return path
+
+
+def one_case_both_ways(sweep_path: Path, namespace: str):
+    """The sweep's one case run ROS-free and in the lockstep graph: (ROS-free result, graph
+    result, indices of their common sample times in each)."""
+    import numpy as np
+
+    from mm_control.runs.graph import run_graph
+    from mm_control.runs.scenario_run import run_spec
+    from mm_control.sweeps.cases import build_case
+    from mm_control.sweeps.sweep_file import iter_cases, load_sweep
+
+    sweep = load_sweep(sweep_path)
+    (case,) = iter_cases(sweep)
+    spec = build_case(sweep, case).spec
+    free = run_spec(spec)
+    graph = run_graph(
+        spec.scenario,
+        params_file=str(spec.controller_config),
+        seed=spec.seed,
+        namespace=namespace,
+        plant_overrides=spec.plant_overrides,
+        controller_overrides=spec.controller_overrides,
+    )
+    ns_free = np.round(free.t * 1e9).astype(np.int64)
+    ns_graph = np.round(graph.t * 1e9).astype(np.int64)
+    _, i, j = np.intersect1d(ns_free, ns_graph, return_indices=True)
+    return free, graph, i, j

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_helpers import write_sweep
+from sweep_helpers import one_case_both_ways, write_sweep
 
 from mm_control.laws.controller_config import controller_config_from_values
 from mm_control.laws.plugins import PluginLaw
@@ -139,28 +139,10 @@ def test_the_nodes_load_the_law_by_path_and_refuse_a_bad_one(namespace):
 
 @pytest.mark.usefixtures("ros")
 def test_the_lockstep_graph_runs_the_law_as_the_rosfree_loop_does(tmp_path, namespace):
-    from mm_control.runs.graph import run_graph
-    from mm_control.sweeps.cases import build_case
-    from mm_control.sweeps.sweep_file import iter_cases, load_sweep
 
-    sweep = load_sweep(
-        write_sweep(tmp_path, "grid:\n  seed: [4]\n", base=SCENARIO.replace("3.0", "1.2"))
-    )
-    (case,) = iter_cases(sweep)
-    spec = build_case(sweep, case).spec
-    free = run_spec(spec)
-    graph = run_graph(
-        spec.scenario,
-        params_file=str(spec.controller_config),
-        seed=spec.seed,
-        namespace=namespace,
-        plant_overrides=spec.plant_overrides,
-        controller_overrides=spec.controller_overrides,
-    )
-    ns_free = np.round(free.t * 1e9).astype(np.int64)
-    ns_graph = np.round(graph.t * 1e9).astype(np.int64)
-    common, i, j = np.intersect1d(ns_free, ns_graph, return_indices=True)
-    assert len(common) >= len(free.t) - 1
+    sweep = write_sweep(tmp_path, "grid:\n  seed: [4]\n", base=SCENARIO.replace("3.0", "1.2"))
+    free, graph, i, j = one_case_both_ways(sweep, namespace)
+    assert len(i) >= len(free.t) - 1
     for name in ("phi", "phi_d", "a", "m_hat", "voltages"):
         assert np.max(np.abs(getattr(free, name)[i] - getattr(graph, name)[j])) <= 1e-9, name
     assert np.max(np.abs(np.degrees(free.error))) < 5.0  # and the law really tracked

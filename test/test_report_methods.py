@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_helpers import write_sweep
+from sweep_helpers import one_case_both_ways, write_sweep
 
 from mm_control.runs.scenario_file import load_scenario
 from mm_control.runs.scenario_run import run_spec
@@ -58,29 +58,11 @@ pytest.importorskip("rclpy")
 @pytest.mark.usefixtures("ros")
 @pytest.mark.parametrize("config", [OBSERVER, SLOTINE_LI], ids=["observer", "slotine_li"])
 def test_the_lockstep_graph_runs_it_as_the_sweep_loop_does(config, tmp_path, namespace):
-    from mm_control.runs.graph import run_graph
-    from mm_control.sweeps.cases import build_case
-    from mm_control.sweeps.sweep_file import iter_cases, load_sweep
 
     base = CHAPTER5.read_text().replace("duration: 6.0", "duration: 1.0")
     base = base.replace("controller_config: report_chapter5.yaml", f"controller_config: {config}")
-    sweep = load_sweep(write_sweep(tmp_path, "grid:\n  seed: [2]\n", base=base))
-    (case,) = iter_cases(sweep)
-    spec = build_case(sweep, case).spec
-    free = run_spec(spec)
-    graph = run_graph(
-        spec.scenario,
-        params_file=str(spec.controller_config),
-        seed=spec.seed,
-        namespace=namespace,
-        plant_overrides=spec.plant_overrides,
-        controller_overrides=spec.controller_overrides,
-    )
-    common, i, j = np.intersect1d(
-        np.round(free.t * 1e9).astype(np.int64),
-        np.round(graph.t * 1e9).astype(np.int64),
-        return_indices=True,
-    )
-    assert len(common) >= len(free.t) - 1
+    sweep = write_sweep(tmp_path, "grid:\n  seed: [2]\n", base=base)
+    free, graph, i, j = one_case_both_ways(sweep, namespace)
+    assert len(i) >= len(free.t) - 1
     for name in ("phi", "phi_d", "a", "m_hat", "voltages"):
         assert np.max(np.abs(getattr(free, name)[i] - getattr(graph, name)[j])) <= 1e-9, name

@@ -7,15 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sweep_helpers import write_sweep
-
-from mm_control.sweeps.cases import build_case
-from mm_control.sweeps.sweep_file import iter_cases, load_sweep
+from sweep_helpers import one_case_both_ways, write_sweep
 
 rclpy = pytest.importorskip("rclpy")
 
-from mm_control.runs.graph import run_graph  # noqa: E402
-from mm_control.runs.scenario_run import run_spec  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros")
 
@@ -47,22 +42,8 @@ grid:
 def test_one_case_run_rosfree_and_in_the_lockstep_graph_gives_the_same_samples(
     tmp_path, namespace
 ):
-    sweep = load_sweep(write_sweep(tmp_path, SWEEP, base=BASE))
-    (case,) = iter_cases(sweep)
-    spec = build_case(sweep, case).spec
-    free = run_spec(spec)
-    graph = run_graph(
-        spec.scenario,
-        params_file=str(spec.controller_config),
-        seed=spec.seed,
-        namespace=namespace,
-        plant_overrides=spec.plant_overrides,
-        controller_overrides=spec.controller_overrides,
-    )
-    ns_free = np.round(free.t * 1e9).astype(np.int64)
-    ns_graph = np.round(graph.t * 1e9).astype(np.int64)
-    common, i, j = np.intersect1d(ns_free, ns_graph, return_indices=True)
-    assert len(common) >= len(free.t) - 1  # (the graph's run ends one sample early)
+    free, graph, i, j = one_case_both_ways(write_sweep(tmp_path, SWEEP, base=BASE), namespace)
+    assert len(i) >= len(free.t) - 1  # (the graph's run ends one sample early)
     for name in ("phi", "phi_d", "a", "m_hat", "voltages", "currents", "speeds", "nut_speed"):
         a, b = getattr(free, name)[i], getattr(graph, name)[j]
         assert np.max(np.abs(a - b)) <= 1e-9, name
