@@ -34,6 +34,7 @@ from mm_control.bags.reader import (
     _layout_series,
     decode_joint_states,
     find_namespace,
+    raw_messages,
 )
 from mm_control.bags.run_data import BagError
 from mm_msgs_py import topics
@@ -97,20 +98,8 @@ def load_measured(bag_path: str | Path, namespace: str | None = None) -> Measure
             topics.MOTOR_FEEDBACK,
             "identification needs the motors' feedback",
         )
-        wanted: dict[int, str] = {}
-        msgtypes: dict[str, str] = {}
-        for c in reader.connections:
-            for rel in MEASURED_TOPICS:
-                if c.topic == f"{ns}/{rel}":
-                    wanted[c.id] = rel
-                    msgtypes[rel] = c.msgtype
-        data: dict[str, list[bytes]] = {rel: [] for rel in msgtypes}
-        log: dict[str, list[int]] = {rel: [] for rel in msgtypes}
-        conns = [c for c in reader.connections if c.id in wanted]
-        for conn, timestamp, raw in reader.messages(connections=conns):
-            rel = wanted[conn.id]
-            data[rel].append(raw)
-            log[rel].append(timestamp)
+        measured = {f"{ns}/{rel}": rel for rel in MEASURED_TOPICS}
+        data, log, msgtypes = raw_messages(reader, measured.get)
         if not data.get(topics.MOTOR_FEEDBACK):
             raise BagError(f"{ns}/{topics.MOTOR_FEEDBACK} has no messages in {path}")
         fb = decode_joint_states(

@@ -17,7 +17,7 @@ What is read (topics relative to the run's namespace; ``plant/ground_truth`` is 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -241,6 +241,29 @@ def _relative(topic: str, ns: str, names: Sequence[str] = ()) -> str | None:
     return topic[len(prefix) :] if topic.startswith(prefix) else None
 
 
+def raw_messages(
+    reader: Any, relative: Callable[[str], str | None]
+) -> tuple[dict[str, list[bytes]], dict[str, list[int]], dict[str, str]]:
+    """The raw messages of an open bag ``reader`` on the topics ``relative`` names (it maps a
+    topic to its name relative to the joint, None to skip it): per relative name, the CDR
+    bytes and the log times [ns] in bag order, and the message types."""
+    wanted: dict[int, str] = {}
+    msgtypes: dict[str, str] = {}
+    for c in reader.connections:
+        rel = relative(c.topic)
+        if rel is not None:
+            wanted[c.id] = rel
+            msgtypes[rel] = c.msgtype
+    data: dict[str, list[bytes]] = {rel: [] for rel in msgtypes}
+    log: dict[str, list[int]] = {rel: [] for rel in msgtypes}
+    conns = [c for c in reader.connections if c.id in wanted]
+    for conn, timestamp, raw in reader.messages(connections=conns):
+        rel = wanted[conn.id]
+        data[rel].append(raw)
+        log[rel].append(timestamp)
+    return data, log, msgtypes
+
+
 def find_namespace(
     names: Sequence[str],
     namespace: str | None,
@@ -312,21 +335,8 @@ def load_run(bag_path: str | Path, namespace: str | None = None, fast: bool = Tr
         )
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         ns = find_namespace([c.topic for c in reader.connections], namespace)
-        wanted = {}
-        msgtypes: dict[str, str] = {}
         names = [c.topic for c in reader.connections]
-        for c in reader.connections:
-            rel = _relative(c.topic, ns, names)
-            if rel is not None:
-                wanted[c.id] = rel
-                msgtypes[rel] = c.msgtype
-        data: dict[str, list[bytes]] = {rel: [] for rel in msgtypes}
-        log: dict[str, list[int]] = {rel: [] for rel in msgtypes}
-        conns = [c for c in reader.connections if c.id in wanted]
-        for conn, timestamp, raw in reader.messages(connections=conns):
-            rel = wanted[conn.id]
-            data[rel].append(raw)
-            log[rel].append(timestamp)
+        data, log, msgtypes = raw_messages(reader, lambda topic: _relative(topic, ns, names))
         counts = {rel: len(v) for rel, v in data.items()}
         log_ns = {rel: np.array(v, np.int64) for rel, v in log.items()}
         notes: list[str] = []
