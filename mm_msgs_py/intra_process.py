@@ -35,7 +35,10 @@ A reader that only keeps what it hears (a recorder on sim time) can instead give
 ``sample_subscription`` a ``tap`` = (log, label): the publishers append ``(time_ns, label,
 data)`` to the list ``log`` as they publish, with no queue entry and no callback. Those
 entries are in publication order, which is the order the FIFO delivers in: such a reader
-hears the same sequence either way.
+hears the same sequence either way. A reader that looks at a few of a per-sample topic's
+messages (``mm_viz``: 30 a second of plant time) gives a ``SparseTap`` as the log: the
+publishers count down its ``skip`` and hand it the next message (``offer``) when it reaches
+zero, a decrement a message instead of a call.
 
 Outside ``enabled`` both functions give the plain rclpy publisher and raw subscription.
 """
@@ -64,6 +67,17 @@ Reader = Callable[[bytes], None]
 Log = list[tuple[int, Any, bytes]]  # a tap's entries: (time [ns, system clock], label, data)
 
 
+class SparseTap:
+    """A tap that sees the messages its ``skip`` lets through: the publishers skip ``skip``
+    messages (counting it down), then call ``offer(data)`` with the next, and with every one
+    while ``skip`` stays 0; ``offer`` sets how many to skip after it."""
+
+    skip: int = 0
+
+    def offer(self, data: bytes) -> None:
+        raise NotImplementedError
+
+
 class LocalSubscription:
     """A bus subscription (``topic_name`` resolved; ``dds``: its rclpy subscription, the
     node's reader in the ROS graph; ``destroy()`` ends both)."""
@@ -84,7 +98,7 @@ class LocalSubscription:
     def end_tap(self) -> None:
         """A tap: the publishers stop appending to its log (its rclpy reader stays)."""
         if self.tap is not None:
-            self.bus.taps(self.topic_name).remove(self.tap)
+            self.bus.tap_list(self.topic_name, self.tap).remove(self.tap)
             self.tap = None
 
     def destroy(self) -> None:
@@ -107,6 +121,7 @@ class LocalPublisher:
         self.topic_name: str = publisher.topic_name
         self._readers = bus.readers(self.topic_name)  # (the bus's own list: kept up to date)
         self._taps = bus.taps(self.topic_name)  # (the same)
+        self._sparse = bus.sparse_taps(self.topic_name)  # (the same)
         self._dds_count = publisher.get_subscription_count
         bus.publishers[self.topic_name] = bus.publishers.get(self.topic_name, 0) + 1
         self._listened = False  # a subscriber outside the bus was matched at the last look
@@ -126,6 +141,11 @@ class LocalPublisher:
             entry_time = time.time_ns()
             for log, label in self._taps:
                 log.append((entry_time, label, data))
+        for sparse, _ in self._sparse:
+            if sparse.skip:
+                sparse.skip -= 1
+            else:
+                sparse.offer(data)
         if self._readers:
             self.bus.post(self._readers, data)
 
@@ -142,6 +162,7 @@ class IntraProcess:
         self.budget = budget  # s wall: a drain's longest run (``resume``)
         self._readers: dict[str, list[Reader]] = {}
         self._taps: dict[str, list[tuple[Log, Any]]] = {}
+        self._sparse: dict[str, list[tuple[SparseTap, Any]]] = {}
         self._subscriptions: list[LocalSubscription] = []
         self._queue: deque[tuple[list[Reader], bytes]] = deque()
         self._draining = False
@@ -158,6 +179,15 @@ class IntraProcess:
     def taps(self, topic_name: str) -> list[tuple[Log, Any]]:
         return self._taps.setdefault(topic_name, [])
 
+    def sparse_taps(self, topic_name: str) -> list[tuple[SparseTap, Any]]:
+        return self._sparse.setdefault(topic_name, [])
+
+    def tap_list(self, topic_name: str, tap: tuple[Any, Any]) -> list[tuple[Any, Any]]:
+        """The list of the topic's taps that ``tap`` (log, label) belongs in."""
+        if isinstance(tap[0], SparseTap):
+            return self.sparse_taps(topic_name)
+        return self.taps(topic_name)
+
     def subscribe(
         self,
         node: Any,
@@ -167,13 +197,14 @@ class IntraProcess:
         tap: tuple[Log, Any] | None = None,
     ) -> LocalSubscription:
         """A bus subscription: ``callback`` gets each message, or with ``tap`` = (log,
-        label) the publishers append ``(time_ns, label, data)`` to ``log`` instead."""
+        label) the publishers append ``(time_ns, label, data)`` to ``log`` instead (or, a
+        ``SparseTap`` log, offer it the messages its ``skip`` lets through)."""
         sub = LocalSubscription(self, node, topic_name, callback, dds, tap)
         self._subscriptions.append(sub)
         if tap is None:
             self.readers(topic_name).append(callback)
         else:
-            self.taps(topic_name).append(tap)
+            self.tap_list(topic_name, tap).append(tap)
         if dds is not None:
             self._in_graph[topic_name] = self._in_graph.get(topic_name, 0) + 1
         return sub
@@ -405,6 +436,7 @@ __all__ = [
     "IntraProcess",
     "LocalPublisher",
     "LocalSubscription",
+    "SparseTap",
     "active_bus",
     "enabled",
     "end_subscription",

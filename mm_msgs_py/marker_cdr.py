@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
-from itertools import chain
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from mm_msgs_py.cdr import CDR_LE
 
@@ -29,9 +28,6 @@ _NS = 1_000_000_000
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
 _IDS = struct.Struct("<iii")  # id, type, action
-_POSE_SCALE = struct.Struct("<10d")  # position xyz, orientation xyzw, scale xyz
-_COLOR_LIFE = struct.Struct("<4fiIB")  # color rgba, lifetime sec / nanosec, frame_locked
-_POINT = struct.Struct("<3d")
 
 
 class MarkerLike(Protocol):
@@ -97,54 +93,110 @@ def _tail(offset: int) -> bytes:
 
 
 _MIDDLE = _middle()
+MIDDLE = _MIDDLE  # (a marker's bytes from its colors to its text: the same for every marker)
 _TAILS = tuple(_tail(k) for k in range(4))
-_HEADS: dict[tuple[str, str, int, int], bytes] = {}
-_POINTS: dict[int, struct.Struct] = {}
+
+# A run of markers' signature: (ns, id, type, points, text bytes) each; with the CDR offset
+# (mod 8) the run starts at, it fixes every byte's place, so a run is one struct.pack
+Signature = tuple[tuple[str, int, int, int, int], ...]
+
+
+class Layout(NamedTuple):
+    """A run of markers as one struct: ``packer.pack(*values)`` with, per marker, the values
+    (sec, nanosec, heads[i], *position, *orientation, *scale, *color, 0, 0, 0, n_points,
+    *points (flat), MIDDLE, text bytes + 1, text bytes, tails[i])."""
+
+    packer: struct.Struct
+    stamps: tuple[int, ...]  # each marker's stamp offset from the run's start
+    heads: tuple[bytes, ...]  # each marker's bytes from its stamp's end to its action
+    tails: tuple[bytes, ...]  # each marker's bytes after its text
+
+
+_LAYOUTS: dict[tuple[int, str, Signature], Layout] = {}
+_MAX_LAYOUTS = 1024  # (text lengths vary: a few dozen in practice; a bound all the same)
+
+
+def run_layout(start: int, frame_id: str, signature: Signature) -> Layout:
+    """The struct of a run of markers of ``signature`` beginning at the 4-aligned CDR offset
+    ``start`` (from the end of the encapsulation header; only start mod 8 matters), pads as
+    zero bytes; cached."""
+    key = (start % 8, frame_id, signature)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        if len(_LAYOUTS) >= _MAX_LAYOUTS:
+            _LAYOUTS.clear()
+        layout = _LAYOUTS[key] = _new_layout(start % 8, frame_id, signature)
+    return layout
+
+
+def _new_layout(start: int, frame_id: str, signature: Signature) -> Layout:
+    fmt, stamps, heads, tails = ["<"], [], [], []
+    at = start
+
+    def put(code: str, size: int) -> None:
+        nonlocal at
+        fmt.append(code)
+        at += size
+
+    def align(size: int) -> None:
+        pad = (-at) % size
+        if pad:
+            put(f"{pad}x", pad)
+
+    for ns, marker_id, kind, n_points, n_text in signature:
+        align(4)
+        stamps.append(at - start)
+        put("iI", 8)  # header.stamp
+        head = _after_stamp(frame_id, ns, marker_id, kind)
+        heads.append(head)
+        put(f"{len(head)}s", len(head))
+        align(8)
+        put("10d4fiIB", 80 + 25)  # pose, scale, color, lifetime, frame_locked
+        align(4)
+        put("I", 4)  # points: count
+        if n_points:
+            align(8)
+            put(f"{3 * n_points}d", 24 * n_points)
+        put(f"{len(_MIDDLE)}s", len(_MIDDLE))  # (after a u32 or doubles: 4-aligned)
+        put("I", 4)  # text: length with its NUL
+        put(f"{n_text + 1}s", n_text + 1)  # (struct pads it with the NUL)
+        tail = _TAILS[at % 4]
+        tails.append(tail)
+        put(f"{len(tail)}s", len(tail))
+    return Layout(struct.Struct("".join(fmt)), tuple(stamps), tuple(heads), tuple(tails))
 
 
 def _put_markers(
-    out: bytearray, stamp: bytes, frame_id: str, markers: Sequence[MarkerLike]
+    out: bytearray, stamp: tuple[int, int], frame_id: str, markers: Sequence[MarkerLike]
 ) -> list[int]:
-    """Append ``markers`` to a MarkerArray's bytes; the offsets of their stamps."""
-    heads, middle, tails = _HEADS, _MIDDLE, _TAILS
-    stamps = []
-    for m in markers:
-        pad = (-(len(out) - 4)) % 4
-        if pad:
-            out += b"\x00" * pad
-        key = (frame_id, m.ns, m.id, m.kind)
-        head = heads.get(key)
-        if head is None:
-            head = heads[key] = _after_stamp(*key)
-        stamps.append(len(out))
-        out += stamp  # header.stamp
-        out += head
-        pad = (-(len(out) - 4)) % 8
-        if pad:
-            out += b"\x00" * pad
-        out += _POSE_SCALE.pack(*m.position, *m.orientation, *m.scale)
-        out += _COLOR_LIFE.pack(*m.color, 0, 0, 0)  # (after doubles: aligned to 4)
-        pad = (-(len(out) - 4)) % 4
-        if pad:
-            out += b"\x00" * pad
+    """Append ``markers`` (stamped (sec, nanosec)) to a MarkerArray's bytes; the offsets of
+    their stamps."""
+    pad = (-(len(out) - 4)) % 4
+    if pad:
+        out += b"\x00" * pad
+    texts = [m.text.encode() for m in markers]
+    signature = tuple(
+        (m.ns, m.id, m.kind, len(m.points), len(text))
+        for m, text in zip(markers, texts, strict=True)
+    )
+    start = len(out) - 4
+    layout = run_layout(start, frame_id, signature)
+    values: list = []
+    put = values.extend
+    for m, text, head, tail in zip(markers, texts, layout.heads, layout.tails, strict=True):
+        put(stamp)
+        values.append(head)
+        put(m.position)
+        put(m.orientation)
+        put(m.scale)
+        put(m.color)
         points = m.points
-        n = len(points)
-        out += _U32.pack(n)
-        if n:
-            pad = (-(len(out) - 4)) % 8
-            if pad:
-                out += b"\x00" * pad
-            packer = _POINTS.get(n)
-            if packer is None:
-                packer = _POINTS[n] = struct.Struct(f"<{3 * n}d")
-            out += packer.pack(*chain.from_iterable(points))
-        out += middle  # (after a u32 or doubles: 4-aligned)
-        text = m.text.encode()
-        out += _U32.pack(len(text) + 1)
-        out += text
-        out += b"\x00"
-        out += tails[(len(out) - 4) % 4]
-    return stamps
+        put((0, 0, 0, len(points)))  # lifetime, frame_locked; the points' count
+        for point in points:
+            put(point)
+        put((_MIDDLE, len(text) + 1, text, tail))
+    out += layout.packer.pack(*values)
+    return [start + 4 + at for at in layout.stamps]
 
 
 def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]) -> bytes:
@@ -152,7 +204,7 @@ def marker_array_cdr(stamp_ns: int, frame_id: str, markers: Sequence[MarkerLike]
     ``frame_id``."""
     out = bytearray(CDR_LE)
     out += _U32.pack(len(markers))
-    _put_markers(out, _TIME.pack(*divmod(stamp_ns, _NS)), frame_id, markers)
+    _put_markers(out, divmod(stamp_ns, _NS), frame_id, markers)
     return bytes(out)
 
 
@@ -168,18 +220,28 @@ class MarkerArrayCdr:
         self.frame_id = frame_id
         self.n_static = len(static)
         block = bytearray(CDR_LE + b"\x00\x00\x00\x00")  # (the count: set at encode)
-        self._stamps = _put_markers(block, b"\x00" * 8, frame_id, static)
+        self._stamps = _put_markers(block, (0, 0), frame_id, static)
         self._block = bytes(block)
 
     def encode(self, stamp_ns: int, markers: Sequence[MarkerLike]) -> bytes:
         """The CDR bytes of the MarkerArray of the static markers and then ``markers``."""
         sec, nanosec = divmod(stamp_ns, _NS)
+        out = self.begin(sec, nanosec, len(markers))
+        _put_markers(out, (sec, nanosec), self.frame_id, markers)
+        return bytes(out)
+
+    def begin(self, sec: int, nanosec: int, n_more: int) -> bytearray:
+        """The static markers' bytes stamped, the count set for ``n_more`` after them, padded
+        to where the next marker starts (CDR offset ``len(out) - 4``: a ``run_layout``'s
+        start)."""
         out = bytearray(self._block)
-        _U32.pack_into(out, 4, self.n_static + len(markers))
+        _U32.pack_into(out, 4, self.n_static + n_more)
         for at in self._stamps:
             _TIME.pack_into(out, at, sec, nanosec)
-        _put_markers(out, _TIME.pack(sec, nanosec), self.frame_id, markers)
-        return bytes(out)
+        pad = (-(len(out) - 4)) % 4
+        if pad:
+            out += b"\x00" * pad
+        return out
 
 
 __all__ = [
@@ -188,10 +250,14 @@ __all__ = [
     "CYLINDER",
     "LINE_LIST",
     "LINE_STRIP",
+    "MIDDLE",
     "SPHERE",
     "SPHERE_LIST",
     "TEXT_VIEW_FACING",
+    "Layout",
     "MarkerArrayCdr",
     "MarkerLike",
+    "Signature",
     "marker_array_cdr",
+    "run_layout",
 ]

@@ -123,6 +123,29 @@ def test_a_tap_hears_what_a_delivery_would_in_the_same_order_until_it_ends():
     assert bus.taps("/ping") == [] and len(bus.readers("/ping")) == 1
 
 
+class EveryThird(intra_process.SparseTap):
+    def __init__(self) -> None:
+        self.offered: list[float] = []
+
+    def offer(self, data: bytes) -> None:
+        self.offered.append(float64_from_cdr(data))
+        self.skip = 2
+
+
+def test_a_sparse_tap_is_offered_the_messages_its_skip_lets_through_until_it_ends():
+    bus = IntraProcess()
+    pub = intra_process.LocalPublisher(bus, FakePublisher("/truth"))
+    tap = EveryThird()
+    sub = bus.subscribe(None, "/truth", lambda data: None, tap=(tap, None))
+    assert bus.sparse_taps("/truth") == [(tap, None)] and bus.taps("/truth") == []
+    for k in range(10):
+        pub.publish(float64_cdr(float(k)))
+    assert tap.offered == [0.0, 3.0, 6.0, 9.0]
+    sub.end_tap()
+    pub.publish(float64_cdr(10.0))
+    assert tap.offered[-1] == 9.0 and bus.sparse_taps("/truth") == []
+
+
 def test_the_middleware_gets_a_message_only_when_a_subscriber_outside_the_bus_listens():
     bus = IntraProcess()
     lonely = FakePublisher("/a", outside=0)

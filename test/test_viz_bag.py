@@ -9,8 +9,10 @@ link's pose is the ground-truth angle (1e-6 rad) and the nut's position the grou
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from viz_helpers import record_step_run
 
@@ -24,6 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from mm_msgs_py.marker_cdr import MarkerArrayCdr, marker_array_cdr
 from mm_sim.model.params import PlantParams
+from mm_sim.node.viz_node import InstantPicker
 from mm_sim.viz.scene import (
     FRAME,
     JointGeometry,
@@ -31,6 +34,20 @@ from mm_sim.viz.scene import (
     SceneState,
     angle_of_orientation,
 )
+
+
+class CountingPicker(InstantPicker):
+    """The picker, counting what it is offered."""
+
+    offered = 0
+
+    def offer(self, data: bytes) -> None:
+        self.offered += 1
+        super().offer(data)
+
+
+def replace_link(params: PlantParams, **changes: float) -> PlantParams:
+    return replace(params, link=replace(params.link, **changes))
 
 
 def rclpy_marker_array(stamp_ns: int, shapes) -> MarkerArray:
@@ -72,6 +89,35 @@ def test_the_marker_array_bytes_are_what_rclpy_makes_of_the_same_markers(state):
     assert deserialize_message(ours, MarkerArray) == deserialize_message(
         serialize_message(expected), MarkerArray
     )
+
+
+def test_mm_viz_s_one_pack_scene_bytes_are_the_general_encoder_s_to_the_bit():
+    from mm_sim.viz.scene_cdr import SceneCdr
+
+    rng = np.random.default_rng(7)
+    for params in (PlantParams(), replace_link(PlantParams(), link_length=0.8)):
+        scene = JointScene(JointGeometry.from_params(params))
+        general, fast = MarkerArrayCdr(FRAME, scene.static), SceneCdr(scene)
+        states = [
+            SceneState(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False),  # (signed zeros)
+            SceneState(7, -0.0, -0.0, -0.0, 0.35, math.nan, math.nan, True),
+            *(
+                SceneState(
+                    int(rng.integers(0, 10**12)),
+                    float(rng.uniform(-3.2, 3.2)),
+                    float(rng.uniform(-0.05, 0.3)),
+                    float(rng.uniform(-400, 400)),
+                    float(rng.uniform(0, 5)),
+                    float(rng.uniform(-3, 3)) if k % 3 else math.nan,
+                    float(rng.uniform(-1, 6)) if k % 4 else math.nan,
+                    bool(k % 2),
+                )
+                for k in range(200)
+            ),
+        ]
+        for state in states:
+            expected = general.encode(state.stamp_ns, scene.moving(state))
+            assert fast.encode(state) == expected, state
 
 
 @pytest.fixture(scope="module")
@@ -169,6 +215,39 @@ def test_the_animation_of_the_run_has_a_frame_every_speed_over_fps(recorded_run,
         assert im.size[0] > 400 and im.size[1] > 400
 
 
+@pytest.mark.parametrize("dropped", [(), (500, 501, 502, 733)])
+def test_on_a_bus_the_picker_is_offered_a_few_samples_an_instant_and_picks_the_same(dropped):
+    from mm_msgs_py import intra_process
+    from mm_msgs_py.messages import GroundTruth
+
+    class Publisher:  # (the rclpy side of the bus publisher: no reader outside)
+        topic_name = "/plant/ground_truth"
+
+        def get_subscription_count(self) -> int:
+            return 0
+
+    def samples():  # 2 s of 1 kHz ground truth, some samples lost (a late plant)
+        for k in range(2001):
+            if k not in dropped:
+                rest = [0.5] * (len(GroundTruth._fields) - 2)
+                yield GroundTruth(k * 10**6, 1e-3 * k, *rest).to_cdr(k * 10**6)
+
+    period = round(1e9 / 30.0)
+    every: list[bytes] = []
+    picker = InstantPicker(period, every.append, lambda: None)
+    for data in samples():  # (as a subscription's callback: every sample)
+        picker.offer(data)
+    bus = intra_process.IntraProcess()
+    pub = intra_process.LocalPublisher(bus, Publisher())
+    drawn: list[bytes] = []
+    sparse = CountingPicker(period, drawn.append, lambda: None)
+    bus.subscribe(None, Publisher.topic_name, lambda data: None, tap=(sparse, None))
+    for data in samples():
+        pub.publish(data)
+    assert len(drawn) == len(every) == 60 and drawn == every  # the same instants
+    assert sparse.offered <= 5 * len(drawn) + len(dropped)  # (of ~2000 samples)
+
+
 def test_mm_viz_draws_rate_instants_a_second_of_plant_time_and_refuses_a_bad_rate(ros):
     from rclpy.parameter import Parameter
 
@@ -186,8 +265,7 @@ def test_mm_viz_draws_rate_instants_a_second_of_plant_time_and_refuses_a_bad_rat
             truth = GroundTruth(
                 k * 1_000_000, 1.0 + 1e-3 * k, *[0.5] * (len(GroundTruth._fields) - 2)
             )
-            node._truth.append(truth.to_cdr(k * 1_000_000))  # (as its subscription keeps it)
-            node._on_feedback(b"")  # (the sample's feedback: only its arrival is read)
+            node.picker.offer(truth.to_cdr(k * 1_000_000))  # (as its subscription does)
     finally:
         node.destroy_node()
     arrays = [deserialize_message(data, MarkerArray) for data in sent]

@@ -2,8 +2,7 @@
 
     mm_viz --ros-args -r __ns:=/joint4 -p rate:=30.0
 
-Subscribes ``plant/ground_truth`` (raw), ``motors/feedback`` (only its arrival: the plant
-publishes a sample's ground truth just before its feedback), the tracking controller's
+Subscribes ``plant/ground_truth`` (raw: it paces the node), the tracking controller's
 ``~/state`` (reference and mass estimate), both supervisors' ``~/safety`` (the arm held or
 not) and ``plant/diagnostics`` (the plant's physics report). At ``rate`` instants a second of
 plant time (default 30: the first ground-truth sample at or after each k / rate s) it
@@ -11,7 +10,7 @@ publishes, stamped with that sample's stamp:
 
 * ``viz/scene`` (visualization_msgs/MarkerArray, frame ``base``): the scene of
   ``mm_sim.viz.scene`` (base, link, payload, spring, nut and its target, screw, stops, both
-  motors, a text line), written as CDR bytes (``mm_msgs_py.marker_cdr``);
+  motors, a text line), written as CDR bytes in one pack (``mm_sim.viz.scene_cdr``);
 * ``joint_states`` (sensor_msgs/JointState): joints ``link`` (phi [rad], phi' [rad/s]) and
   ``nut`` (a [m], a' [m/s]), the joints of ``urdf/mm_joint.urdf``;
 
@@ -21,12 +20,13 @@ sample, not at start: in one process it goes to the recorder over the intra-proc
 the sample's order, so a lockstep run records it at the same log time every run; it is also
 written to the middleware, where a viewer that joins later gets it.)
 
-It never slows the loop: a sample costs a call and a stamp read (8 bytes); on an
-intra-process bus the ground truth and the state are taps (no delivery), the feedback one
-more reader of a delivery made anyway; only the decimated samples are decoded and drawn, the
-static markers' bytes written once (measured: bench/bench_viz.py). An instant is published
-with the next sample, when the tracking controller has answered it: its state (reference,
-for the error in the text, and m_hat) is then the one of the instant's stamp.
+It never slows the loop: on an intra-process bus the ground truth and the state are taps
+(the publisher appends to a log, no delivery); the ground truth's log is an
+``InstantPicker``, whose ``append`` reads a sample's stamp (8 bytes) and keeps it only when
+it is an instant's; only those are decoded and drawn, the static markers' bytes written once
+(measured: bench/bench_viz.py). An instant is published with the next sample, when the
+tracking controller has answered it: its state (reference, for the error in the text, and
+m_hat) is then the one of the instant's stamp.
 
 The arm it draws: ``params`` given to the constructor (what ``mm_arm run`` passes: the
 scenario's plant), else the report's; when the plant's physics report on
@@ -40,6 +40,7 @@ import math
 import operator
 import struct
 from collections import deque
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
@@ -51,8 +52,12 @@ from visualization_msgs.msg import MarkerArray
 
 from mm_msgs_py import topics
 from mm_msgs_py.cdr import CDR_LE, JointStateCdr
-from mm_msgs_py.intra_process import LocalPublisher, sample_publisher, sample_subscription
-from mm_msgs_py.marker_cdr import MarkerArrayCdr
+from mm_msgs_py.intra_process import (
+    LocalPublisher,
+    SparseTap,
+    sample_publisher,
+    sample_subscription,
+)
 from mm_msgs_py.messages import (
     GROUND_TRUTH_CDR,
     GroundTruth,
@@ -65,7 +70,8 @@ from mm_msgs_py.qos import qos_for
 from mm_msgs_py.validation import ParameterError
 from mm_sim.model.params import PlantParams
 from mm_sim.model.plant_parameters import params_from_physics_text
-from mm_sim.viz.scene import FRAME, JointGeometry, JointScene, SceneState
+from mm_sim.viz.scene import JointGeometry, JointScene, SceneState
+from mm_sim.viz.scene_cdr import SceneCdr
 from mm_sim.viz.urdf import joint_urdf
 
 DEFAULT_RATE = 30.0  # Hz of plant time
@@ -131,15 +137,6 @@ def is_listened(pub: LocalPublisher) -> bool:
     return pub.get_subscription_count() > pub.bus.readers_in_graph(pub.topic_name)
 
 
-def _newest(kept: deque[bytes], tap: list[tuple[int, Any, bytes]]) -> bytes | None:
-    """The newest message of a topic kept by ``kept.append`` (from another process) or by a
-    bus tap into ``tap`` (emptied here: it is read a few times a second, so it stays short)."""
-    if tap:
-        kept.append(tap[-1][2])
-        tap.clear()
-    return kept[0] if kept else None
-
-
 class StateReader:
     """{signal: value} of a controller's ``~/state`` CDR bytes: the first read generically,
     then in one unpack while the layout (names, lengths) stays that of the first."""
@@ -157,6 +154,50 @@ class StateReader:
         _, names, position, velocity, effort = joint_state_from_cdr(data)
         self._layout = JointStateCdr(names, len(position), len(velocity), len(effort))
         return dict(zip(names, position, strict=False))
+
+
+class InstantPicker(SparseTap):
+    """The instants' samples of the ground truth: the first sample at or after each
+    k * ``period_ns``, handed to ``draw`` with the next sample (when the tracking controller
+    has answered it); ``first`` is called with the first sample.
+
+    On a bus (a ``SparseTap``) it sets ``skip`` so the plant's publisher offers it only the
+    samples from two before an instant on (the sample period from the stamps of samples it
+    saw, a late sample at worst makes it look early); ``offer`` from a subscription's
+    callback gets every sample and works the same.
+    """
+
+    def __init__(
+        self, period_ns: int, draw: Callable[[bytes], None], first: Callable[[], None]
+    ) -> None:
+        self.period_ns, self.draw, self.first = period_ns, draw, first
+        self.skip = 0
+        self.due_ns = 0  # the next instant [ns]: a sample at or after it
+        self.pending: bytes | None = None  # an instant's ground truth waiting for its state
+        self.picked = 0  # instants picked
+        self._last_ns: int | None = None  # the stamp of the last sample offered [ns]
+        self._last_skip = 0  # what was skipped before it
+
+    def offer(self, data: bytes) -> None:
+        if self.pending is not None:  # (the instant before: answered by now)
+            pending, self.pending = self.pending, None
+            self.draw(pending)
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        stamp = sec * _NS + nanosec
+        last, self._last_ns = self._last_ns, stamp
+        if stamp >= self.due_ns:
+            self.due_ns = (stamp // self.period_ns + 1) * self.period_ns
+            self.pending = data
+            self.picked += 1
+            if self.picked == 1:
+                self.first()
+            self.skip = self._last_skip = 0  # (its next sample draws it)
+            return
+        # the samples between here and two before the next instant are skipped
+        period = (stamp - last) // (self._last_skip + 1) if last is not None else 0
+        self.skip = self._last_skip = (
+            max(0, (self.due_ns - stamp) // period - 2) if period > 0 else 0
+        )
 
 
 class VizNode(Node):
@@ -180,12 +221,9 @@ class VizNode(Node):
         self._set_scene(self.params)
         self._tracking_reader = StateReader()
         self.published = 0  # scene instants sent
-        self._due_ns = 0
-        self._pending: bytes | None = None  # a due ground-truth sample waiting for its state
-        self._truth: deque[bytes] = deque(maxlen=1)  # the newest ground-truth sample
-        self._truth_tap: list[tuple[int, Any, bytes]] = []  # (the same, on a bus)
-        self._tracking: deque[bytes] = deque(maxlen=1)  # the tracking ~/state, newest
-        self._tracking_tap: list[tuple[int, Any, bytes]] = []  # (the same, on a bus)
+        # the tracking ~/state's newest (time, label, CDR bytes): a bus tap's log (a C append
+        # a sample, nothing kept but the newest), or from another process its callback's
+        self._tracking: deque[tuple[int, Any, bytes]] = deque(maxlen=1)
         self._held: dict[str, bool] = {}  # supervisor topic -> it holds the arm
         self._physics_reported = False
         self._bad_input_log = LogThrottle(5.0)
@@ -197,32 +235,26 @@ class VizNode(Node):
             self, String, topics.ROBOT_DESCRIPTION, qos_for(topics.ROBOT_DESCRIPTION)
         )
         self._described = False  # robot_description sent (with the first ground truth)
+        # The ground truth paces it: on a bus the picker is a sparse tap (the plant's publisher
+        # counts down its skip, and offers it the samples near the instants), from another
+        # process its callback gets every sample
+        self.picker = InstantPicker(self.period_ns, self._publish, self._publish_description)
         self._subs = [
-            # The feedback paces it (on a bus one more reader of a delivery made anyway); the
-            # ground truth and the tracking state are only kept: on a bus by a tap (the
-            # publisher appends to a list, no delivery), from another process the newest.
-            sample_subscription(
-                self,
-                JointState,
-                topics.MOTOR_FEEDBACK,
-                self._on_feedback,
-                qos_for(topics.MOTOR_FEEDBACK),
-            ),
             sample_subscription(
                 self,
                 JointState,
                 topics.GROUND_TRUTH,
-                lambda data, keep=self._truth.append: keep(data),
+                self.picker.offer,
                 qos_for(topics.GROUND_TRUTH),
-                tap=(self._truth_tap, None),
+                tap=(self.picker, None),
             ),
             sample_subscription(
                 self,
                 JointState,
                 topics.TRACKING_STATE,
-                lambda data, keep=self._tracking.append: keep(data),
+                lambda data, keep=self._tracking.append: keep((0, None, data)),
                 qos_for(topics.TRACKING_STATE),
-                tap=(self._tracking_tap, None),
+                tap=(self._tracking, None),
             ),
             *(
                 self.create_subscription(
@@ -239,21 +271,6 @@ class VizNode(Node):
         )
 
     # --- inputs -------------------------------------------------------------------------------
-    def _on_feedback(self, _data: bytes) -> None:
-        """A sample: the plant has published its ground truth (just before the feedback)."""
-        if not self._described:
-            self._publish_description()
-        if self._pending is not None:  # (the instant before: answered by now)
-            self._publish(self._pending)
-        data = _newest(self._truth, self._truth_tap)
-        if data is None:
-            return
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        stamp = sec * _NS + nanosec
-        if stamp >= self._due_ns:
-            self._pending = data
-            self._due_ns = (stamp // self.period_ns + 1) * self.period_ns
-
     def _on_safety(self, topic: str, msg: DiagnosticArray) -> None:
         for status in msg.status:
             mode = {kv.key: kv.value for kv in status.values}.get("mode")
@@ -285,7 +302,7 @@ class VizNode(Node):
     def _set_scene(self, params: PlantParams) -> None:
         self.params = params
         self.scene = JointScene(JointGeometry.from_params(params))
-        self._encoder = MarkerArrayCdr(FRAME, self.scene.static)  # (their bytes once)
+        self._encoder = SceneCdr(self.scene)  # (the static markers' bytes once)
 
     def _publish_description(self) -> None:
         data = string_cdr(joint_urdf(self.params))
@@ -296,10 +313,11 @@ class VizNode(Node):
         pub.publish(data)
 
     def _publish(self, data: bytes) -> None:
-        self._pending = None
         try:
             stamp, (phi, a, force, mass), (phi_rate, a_rate) = truth_values(data)
-            tracking = self._tracking_reader.values(_newest(self._tracking, self._tracking_tap))
+            tracking = self._tracking_reader.values(
+                self._tracking[0][2] if self._tracking else None
+            )
         except (MessageFormatError, ValueError, IndexError, struct.error) as err:
             if self._bad_input_log.due():
                 self.get_logger().error(
@@ -317,7 +335,7 @@ class VizNode(Node):
             tracking.get("mass_estimate", math.nan),
             any(self._held.values()),
         )
-        self._scene_pub.publish(self._encoder.encode(stamp, self.scene.moving(state)))
+        self._scene_pub.publish(self._encoder.encode(state))
         self._joints_pub.publish(JOINT_STATES_CDR.encode(stamp, (phi, a, phi_rate, a_rate)))
         self.published += 1
 

@@ -40,7 +40,7 @@ SPRING_WIDTH = 0.012  # m: the coil's half width
 SCREW_OVERHANG = 0.02  # m of screw past the nut's upper stop
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 # the coil's inner points: (fraction of the way from anchor to nut, offset across it [m])
-_COIL_STEPS = tuple(
+COIL_STEPS = tuple(
     (i / (2 * SPRING_TURNS), SPRING_WIDTH if i % 2 else -SPRING_WIDTH)
     for i in range(1, 2 * SPRING_TURNS)
 )
@@ -136,7 +136,7 @@ class JointGeometry:
         # a unit vector across the spring in the link's plane (x-z): the zigzag's direction
         norm = math.hypot(dx, dz) or 1.0
         px, pz = -dz / norm, dx / norm
-        inner = [(x0 + f * dx + w * px, y0 + f * dy, z0 + f * dz + w * pz) for f, w in _COIL_STEPS]
+        inner = [(x0 + f * dx + w * px, y0 + f * dy, z0 + f * dz + w * pz) for f, w in COIL_STEPS]
         return ((x0, y0, z0), *inner, (x1, y1, z1))
 
 
@@ -225,8 +225,8 @@ class JointScene:
                 color=DARK,
             ),
         )
-        self._max_force = g.max_spring_force
-        self._text_at = (0.0, 0.0, g.link_length + 0.12)
+        self.max_force = g.max_spring_force
+        self.text_at = (0.0, 0.0, g.link_length + 0.12)
 
     def shapes(self, state: SceneState) -> list[Shape]:
         """Every marker of the scene at ``state`` (the static ones first)."""
@@ -259,7 +259,7 @@ class JointScene:
                 "spring",
                 mk.LINE_STRIP,
                 scale=(0.004, 0.0, 0.0),
-                color=spring_color(state.spring_force, self._max_force),
+                color=spring_color(state.spring_force, self.max_force),
                 points=g.spring_coil(phi, a),
             )
         )
@@ -273,7 +273,7 @@ class JointScene:
             Shape(
                 "text",
                 mk.TEXT_VIEW_FACING,
-                self._text_at,
+                self.text_at,
                 scale=(0.0, 0.0, 0.03),
                 text=state_text(state),
             )
