@@ -10,12 +10,17 @@ file; ``--no-rt``: ``mm_arm up --no-rt``), waits until each says it runs, sends 
 each plant's per-window timing (``mm_sim.node.timing_window``: fresh-command fraction per motor,
 command latency, integrated against published periods) and its watchdog trips, then stops
 them (SIGINT to each ``mm_arm up``). ``--hog``: a busy-looping Python process beside them (the
-"with a CPU hog" target). The 1-minute load average is printed before and after.
+"with a CPU hog" target). ``--one-by-one``: each graph's four nodes started as a user does
+with ``ros2 run``, one console script each (``mm_plant``, ``mm_planner``, both controllers),
+the shipped parameter files and a params file ``rt.yaml`` that sets the real-time parameters
+(``ONE_BY_ONE_RT``) on every node, the plant ``-p mode:=realtime``. The 1-minute load average
+is printed before and after; every plant's windows are written to ``OUT/<ns>_windows.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import signal
@@ -32,6 +37,42 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_realtime import timing_windows, window_summary
 
 STARTUP = 120.0  # s for every graph to say it runs
+# --one-by-one: what a user's params file sets on every node (docs/ros_usage.md)
+ONE_BY_ONE_RT = {
+    "thread_priority": 50,
+    "priority_threads": "layered",
+    "lock_memory": True,
+    "stream_depth": 10,
+}
+NODES = ("mm_plant", "mm_planner", "mm_tracking_controller", "mm_balancing_controller")
+
+
+def start_one_by_one(ns: str, params: Path, out: Path) -> list[tuple[str, subprocess.Popen, Path]]:
+    """The four nodes of one graph as four console-script processes (as ``ros2 run``)."""
+    from mm_control.runs.scenario_file import config_dir
+
+    rt = out / "rt.yaml"
+    rt.write_text(
+        "/**:\n  ros__parameters:\n"
+        + "".join(f"    {k}: {str(v).lower()}\n" for k, v in ONE_BY_ONE_RT.items())
+    )
+    shipped = {"mm_plant": "plant.yaml", "mm_tracking_controller": "controllers.yaml"}
+    shipped["mm_balancing_controller"] = "controllers.yaml"
+    (out / ns).mkdir(parents=True, exist_ok=True)
+    procs = []
+    bin_dir = Path(sys.executable).parent
+    for node in NODES:
+        command = [str(bin_dir / node), "--ros-args", "-r", f"__ns:=/{ns}"]
+        if node in shipped:
+            command += ["--params-file", str(config_dir() / shipped[node])]
+        command += ["--params-file", str(rt), "--params-file", str(params)]
+        if node == "mm_plant":
+            command += ["-p", "mode:=realtime", "-p", "min_feedback_subscribers:=3"]
+        log = out / ns / f"{node}.log"
+        with open(log, "w") as f:
+            proc = subprocess.Popen(command, stdout=f, stderr=subprocess.STDOUT)
+        procs.append((node, proc, log))
+    return procs
 
 
 def main() -> int:
@@ -41,6 +82,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="listened [s wall]")
     ap.add_argument("--hog", action="store_true", help="a busy Python process beside them")
     ap.add_argument("--no-rt", action="store_true", help="mm_arm up --realtime --no-rt")
+    ap.add_argument(
+        "--one-by-one", action="store_true", help="each node its own console script (ros2 run)"
+    )
     ap.add_argument(
         "--params-file", type=Path, action="append", default=[], help="passed to mm_arm up"
     )
@@ -66,6 +110,10 @@ def main() -> int:
     try:
         for i in range(args.joints):
             ns = f"joint{i + 4}"
+            if args.one_by_one:
+                for node, proc, log in start_one_by_one(ns, params, out):
+                    ups.append((f"{ns}/{node}", proc, log))
+                continue
             log = out / f"{ns}.out"
             command = [sys.executable, "-m", "mm_control.cli", "up", "--realtime", "--ns", ns]
             command += ["--params-file", str(params), "--log-dir", str(out / ns)]
@@ -75,15 +123,18 @@ def main() -> int:
             with open(log, "w") as f:
                 proc = subprocess.Popen(command, stdout=f, stderr=subprocess.STDOUT)
             ups.append((ns, proc, log))
+        # (mm_arm up says Ctrl-C once its graph runs; a plant alone says "starting realtime")
+        ready = "starting realtime" if args.one_by_one else "Ctrl-C"
+        plants = [(n, p, log) for n, p, log in ups if not args.one_by_one or "mm_plant" in n]
         deadline = time.monotonic() + STARTUP
-        while not all("Ctrl-C" in log.read_text() for _, _, log in ups):
+        while not all(ready in log.read_text() for _, _, log in plants):
             if time.monotonic() > deadline or any(p.poll() is not None for _, p, _ in ups):
                 for ns, _, log in ups:
                     print(f"{ns}:\n{log.read_text()[-2000:]}")
                 raise SystemExit("bench_up: a graph did not come up")
             time.sleep(0.5)
         time.sleep(args.listen_after)
-        results = listen([ns for ns, _, _ in ups], args.seconds)
+        results = listen(sorted({ns.split("/")[0] for ns, _, _ in ups}), args.seconds)
     finally:
         for _, p, _ in ups:
             if p.poll() is None:
@@ -93,7 +144,7 @@ def main() -> int:
             hog.kill()
             hog.wait()
     load1 = os.getloadavg()
-    print(f"load after {load1[0]:.2f}; mm_arm up exit codes {codes}")
+    print(f"load after {load1[0]:.2f}; exit codes {codes}")
     for ns, windows in results.items():
         last = windows[-1] if windows else {}
         print(
@@ -102,6 +153,8 @@ def main() -> int:
         )
         for line in window_summary(windows):
             print(line)
+        (out / f"{ns}_windows.json").write_text(json.dumps(windows))
+    print(f"the windows: {out}/<ns>_windows.json")
     return 0
 
 

@@ -19,9 +19,13 @@ topic but ``trajectory`` and ``goal_status``, where a subscriber needs transient
 latched message.
 Real-time mode uses the same profiles: every topic stays reliable so a plain default-QoS
 (reliable, keep last 10) publisher or subscriber always matches; keep-last bounds the latency.
+The per-sample publishers keep ``stream_depth`` samples (a node parameter: 1000, or 10 on the
+loop's nodes in real time; ``publisher_qos_for``).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -68,13 +72,20 @@ TOPIC_QOS: dict[str, QoSProfile] = {
 }
 
 
-# A publisher of a per-sample stream keeps 1 s at 1 kHz: a reliable writer drops a sample from
-# its history when the history is full even if a reader (a starved recorder) has not taken it
-# yet, so the writer's depth, not the reader's, decides whether a loaded machine loses data.
-# (Deeper costs: 5000 made a restarted process take 2-4 s longer to join.) Readers keep
-# STREAM_QOS (100): a starved controller should not work through seconds of
-# stale samples. Depth does not take part in QoS matching.
-STREAM_PUBLISHER_QOS = _reliable(1000)
+# A publisher of a per-sample stream keeps STREAM_DEPTH samples (1 s at 1 kHz) by default: a
+# reliable writer drops a sample from its history when the history is full even if a reader (a
+# starved recorder) has not taken it yet, so the writer's depth, not the reader's, decides
+# whether a loaded machine loses data. (Deeper costs: 5000 made a restarted process take 2-4 s
+# longer to join.) In real time the loop's publishers keep REALTIME_STREAM_DEPTH: at every
+# heartbeat of a reliable writer (once a second here) each reader's middleware receive thread
+# works through the writer's history, ~5 us a sample: 4.9 ms for 1000 (traced with ftrace),
+# a controller's answer late for ~5 periods a second per writer it reads (docs/benchmarks.md
+# #real-time). Readers keep STREAM_QOS (100): a starved controller should not work through
+# seconds of stale samples. Depth does not take part in QoS matching.
+STREAM_DEPTH = 1000
+REALTIME_STREAM_DEPTH = 10
+STREAM_DEPTH_RANGE = (1, 100_000)
+STREAM_PUBLISHER_QOS = _reliable(STREAM_DEPTH)
 PER_SAMPLE_TOPICS = {
     topics.CLOCK,
     topics.MOTOR_FEEDBACK,
@@ -87,9 +98,34 @@ PER_SAMPLE_TOPICS = {
 }
 
 
-def publisher_qos_for(topic: str) -> QoSProfile:
-    """The QoS a publisher of one of the graph's topics offers (deeper for per-sample ones)."""
-    return STREAM_PUBLISHER_QOS if topic in PER_SAMPLE_TOPICS else qos_for(topic)
+def stream_publisher_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
+    """A per-sample publisher's QoS: reliable, volatile, keep last ``depth``."""
+    return _reliable(depth)
+
+
+def publisher_qos_for(topic: str, depth: int = STREAM_DEPTH) -> QoSProfile:
+    """The QoS a publisher of one of the graph's topics offers: a per-sample one keeps
+    ``depth`` samples (the node's ``stream_depth``), the others ``qos_for``'s."""
+    return stream_publisher_qos(depth) if topic in PER_SAMPLE_TOPICS else qos_for(topic)
+
+
+STREAM_DEPTH_DOC = (
+    "history depth of this node's per-sample publishers (samples a reader in another process "
+    "may fall behind before it loses some); real time: 10, as mm_arm up --realtime sets it "
+    "(a reliable writer's heartbeat costs each reader ~5 us a sample of its history)"
+)
+
+
+def declare_stream_depth(node: Any, default: int = STREAM_DEPTH) -> int:
+    """Declare and check the read-only ``stream_depth`` parameter on ``node``."""
+    from mm_msgs_py.parameters import declare
+    from mm_msgs_py.validation import ParameterError
+
+    low, high = STREAM_DEPTH_RANGE
+    depth = declare(node, "stream_depth", default, STREAM_DEPTH_DOC, low=low, high=high)
+    if isinstance(depth, bool) or not isinstance(depth, int) or not low <= depth <= high:
+        raise ParameterError(f"stream_depth = {depth!r} is not a whole number in [{low}, {high}]")
+    return depth
 
 
 def qos_for(topic: str) -> QoSProfile:

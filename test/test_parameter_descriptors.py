@@ -29,6 +29,7 @@ from mm_control.nodes.planner_node import PlannerNode  # noqa: E402
 from mm_control.nodes.tracking_node import TrackingNode  # noqa: E402
 from mm_msgs_py.dotted import flatten  # noqa: E402
 from mm_msgs_py.parameters import is_ros_parameter, unknown_overrides  # noqa: E402
+from mm_msgs_py.qos import STREAM_DEPTH_DOC, STREAM_DEPTH_RANGE  # noqa: E402
 from mm_msgs_py.realtime_settings import DESCRIPTIONS  # noqa: E402
 from mm_msgs_py.realtime_settings import PARAMETERS as REALTIME  # noqa: E402
 from mm_msgs_py.units import Transmission  # noqa: E402
@@ -79,10 +80,14 @@ def test_the_plant_describes_every_parameter_and_only_payload_and_faults_are_set
 ):
     plant = PlantNode(namespace=namespace)
     d = described(executor, plant)
-    assert sorted(d) == sorted([*PARAMETERS, *PHYSICS, *REALTIME])
+    assert sorted(d) == sorted([*PARAMETERS, *PHYSICS, *REALTIME, "stream_depth"])
     for name, descriptor in d.items():
         if name in REALTIME:  # thread_priority, ...: read-only, described
             assert descriptor.read_only and descriptor.description == DESCRIPTIONS[name], name
+            continue
+        if name == "stream_depth":  # the per-sample publishers' history
+            assert descriptor.read_only and descriptor.description == STREAM_DEPTH_DOC
+            assert bounds(descriptor) == STREAM_DEPTH_RANGE
             continue
         if name in PHYSICS:  # every physical parameter: read-only, with its field's range
             assert descriptor.read_only and bounds(descriptor) is not None, name

@@ -102,6 +102,97 @@ def test_up_realtime_gives_the_loop_nodes_priority_50_and_no_rt_none():
     assert not realtime_requested(["--ros-args", "-p", "mode:=lockstep"])
 
 
+def test_in_real_time_the_loops_publishers_keep_a_shallow_history_and_in_lockstep_a_deep_one(
+    ros, namespace
+):
+    """The per-sample publishers' depth (``stream_depth``): the plant's by its mode, the
+    controllers' 1000 unless set (``mm_arm up --realtime`` sets 10); a bad one is refused."""
+    from rclpy.parameter import Parameter
+
+    from mm_control.nodes.tracking_node import TrackingNode
+    from mm_msgs_py.qos import REALTIME_STREAM_DEPTH, STREAM_DEPTH
+    from mm_sim.node.plant_node import PlantNode
+
+    def depths(node) -> dict[str, int]:
+        return {p.topic_name.rsplit("/", 1)[-1]: p.qos_profile.depth for p in node.publishers}
+
+    realtime = [Parameter("mode", value="realtime"), Parameter("wait_for_peers", value=False)]
+    nodes = [
+        PlantNode(namespace=namespace + "_rt", parameter_overrides=realtime),
+        PlantNode(namespace=namespace + "_ls"),
+        TrackingNode(namespace=namespace),
+        TrackingNode(
+            namespace=namespace + "_rt", parameter_overrides=[Parameter("stream_depth", value=10)]
+        ),
+    ]
+    try:
+        rt_plant, ls_plant, tracking, rt_tracking = (depths(n) for n in nodes)
+        assert rt_plant["feedback"] == rt_plant["ground_truth"] == REALTIME_STREAM_DEPTH == 10
+        assert ls_plant["feedback"] == ls_plant["ground_truth"] == ls_plant["clock"] == 1000
+        assert tracking["voltage_command"] == tracking["mass_estimate"] == STREAM_DEPTH
+        assert tracking["state"] == STREAM_DEPTH
+        assert rt_tracking["voltage_command"] == rt_tracking["state"] == 10
+        assert rt_plant["diagnostics"] == ls_plant["diagnostics"] == 10  # (not a stream)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+    with pytest.raises(ParameterError, match="stream_depth"):
+        TrackingNode(namespace=namespace, parameter_overrides=[Parameter("stream_depth", value=0)])
+    for node in (bringup.TRACKING, bringup.BALANCING, bringup.PLANT):
+        assert "stream_depth:=10" in bringup.node_args(node, realtime=True), node
+        assert "stream_depth" not in " ".join(bringup.node_args(node, realtime=False)), node
+
+
+def test_in_real_time_a_sample_s_feedback_goes_out_before_its_ground_truth_and_diagnostics(
+    namespace, executor
+):
+    """The controllers' input first (a diagnostics message costs the tick ~0.5 ms); in
+    lockstep, the feedback last (the next sample waits for its answers)."""
+    from rclpy.parameter import Parameter
+    from ros_helpers import spin_until
+    from sensor_msgs.msg import JointState
+
+    from mm_msgs_py import topics
+    from mm_msgs_py.qos import qos_for
+    from mm_sim.node.plant_node import PlantNode
+
+    def first_sample(mode: str) -> list[str]:
+        """The plant's first three publications of these three topics (sample 0: all)."""
+        plant = PlantNode(
+            namespace=f"{namespace}_{mode}",
+            parameter_overrides=[
+                Parameter("mode", value=mode),
+                Parameter("wait_for_peers", value=False),
+                Parameter("min_feedback_subscribers", value=1),
+            ],
+        )
+        listener = rclpy.create_node("feedback_listener", namespace=f"{namespace}_{mode}")
+        listener.create_subscription(
+            JointState, topics.MOTOR_FEEDBACK, lambda _m: None, qos_for(topics.MOTOR_FEEDBACK)
+        )
+        sent: list[str] = []
+        for topic, name in (
+            (topics.MOTOR_FEEDBACK, "_feedback_pub"),
+            (topics.GROUND_TRUTH, "_truth_pub"),
+            (topics.DIAGNOSTICS, "_diag_pub"),
+        ):
+            pub = getattr(plant, name)
+            pub.publish = lambda data, t=topic, real=pub.publish: (sent.append(t), real(data))
+        executor.add_node(plant)
+        executor.add_node(listener)
+        try:
+            assert spin_until(executor, lambda: len(sent) >= 3, 30.0), mode
+        finally:
+            for node in (plant, listener):
+                executor.remove_node(node)
+                node.destroy_node()
+        return sent[:3]
+
+    feedback, truth, diagnostics = topics.MOTOR_FEEDBACK, topics.GROUND_TRUTH, topics.DIAGNOSTICS
+    assert first_sample("realtime") == [feedback, truth, diagnostics]
+    assert first_sample("lockstep") == [truth, diagnostics, feedback]
+
+
 def run_plant(extra: list[str], seconds: float = 4.0, prefix: list[str] = ()) -> tuple[str, list]:
     """Run a real-time plant alone ``seconds`` s; (its output, the scheduling of its threads
     (tid, name, policy, priority) seen while it ran)."""

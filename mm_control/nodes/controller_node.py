@@ -72,7 +72,7 @@ from mm_msgs_py.messages import (
 from mm_msgs_py.node_runtime import LogThrottle, serve_trigger
 from mm_msgs_py.parameters import refuse_run_time_changes
 from mm_msgs_py.plant_clock import PlantClock
-from mm_msgs_py.qos import LATCHED_QOS, STREAM_PUBLISHER_QOS, publisher_qos_for, qos_for
+from mm_msgs_py.qos import LATCHED_QOS, publisher_qos_for, qos_for, stream_publisher_qos
 
 MAX_VOLTAGE = 27.5  # V, the amplifiers' supply (report table 5-3)
 # ~/state signals that are the command: 0 V while the supervisor has zeroed it
@@ -91,6 +91,7 @@ class ControllerNode(Node):
         period, transmission = settings.control_period, settings.transmission
         self._max_age_ns = round(settings.max_feedback_age * 1e9)
         self._state_every = settings.state_decimation
+        self.stream_depth = settings.stream_depth  # (its per-sample publishers' history)
         self._delay_floor_ns: int | None = None
         # sim time is lockstep (and its clock reads 0 until the first /clock): never stale
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -127,9 +128,11 @@ class ControllerNode(Node):
         self.unheard_samples = 0
         # (per-sample topics: between the nodes of one process over the intra-process bus)
         self._command_pub = sample_publisher(
-            self, Float64, command_topic, publisher_qos_for(command_topic)
+            self, Float64, command_topic, publisher_qos_for(command_topic, self.stream_depth)
         )
-        self._state_pub = sample_publisher(self, JointState, STATE_TOPIC, STREAM_PUBLISHER_QOS)
+        self._state_pub = sample_publisher(
+            self, JointState, STATE_TOPIC, stream_publisher_qos(self.stream_depth)
+        )
         self._safety_pub = self.create_publisher(DiagnosticArray, SAFETY_TOPIC, LATCHED_QOS)
         serve_trigger(self, "~/reset_supervisor", self.reset_supervisor)
         self.create_subscription(

@@ -24,6 +24,7 @@ from mm_control.laws.controller_config import (
 )
 from mm_control.laws.plugins import is_plugin_path
 from mm_msgs_py.parameters import declare, declare_config, finish_parameters, read_config
+from mm_msgs_py.qos import STREAM_DEPTH, declare_stream_depth
 from mm_msgs_py.realtime_settings import declare_realtime
 from mm_msgs_py.units import Transmission
 from mm_msgs_py.validation import ParameterError, spec_of
@@ -43,6 +44,7 @@ class ControllerSettings:
     transmission: Transmission  # the encoders (counts_per_turn)
     max_feedback_age: float  # [s], in [0, 10]; 0 = off (real time only)
     state_decimation: int  # ~/state on every Nth answered sample, in [1, 1e6]
+    stream_depth: int = STREAM_DEPTH  # the per-sample publishers' history depth, in [1, 1e5]
 
 
 def declare_and_read(node: Any) -> ControllerSettings:
@@ -107,9 +109,10 @@ def declare_and_read(node: Any) -> ControllerSettings:
     if not isinstance(every, int) or not 1 <= every <= 10**6:
         raise ParameterError(f"state_decimation = {every!r} is not a whole number in [1, 1e6]")
     declare_realtime(node)  # thread_priority, cpu_affinity, ...: applied by run_nodes
+    depth = declare_stream_depth(node)  # (mm_arm up --realtime: REALTIME_STREAM_DEPTH)
     finish_parameters(node)  # ranges and read-only for `ros2 param describe`; typos warned
     return ControllerSettings(
-        config, model_params, float(period), transmission, float(max_age), every
+        config, model_params, float(period), transmission, float(max_age), every, depth
     )
 
 

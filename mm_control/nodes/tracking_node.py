@@ -29,7 +29,10 @@ class TrackingNode(ControllerNode):
         super().__init__("mm_tracking_controller", topics.MICRO_VOLTAGE_COMMAND, **kwargs)
         self.law = self.pair.micro
         self._mass_pub = sample_publisher(
-            self, Float64, topics.MASS_ESTIMATE, publisher_qos_for(topics.MASS_ESTIMATE)
+            self,
+            Float64,
+            topics.MASS_ESTIMATE,
+            publisher_qos_for(topics.MASS_ESTIMATE, self.stream_depth),
         )
         self.follow_trajectory(self.law.set_plan)
 

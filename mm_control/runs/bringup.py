@@ -59,6 +59,7 @@ from typing import Any
 
 from mm_control.runs.realtime import (
     REALTIME_MAX_FEEDBACK_AGE,
+    REALTIME_STREAM_DEPTH,
     REALTIME_THREAD_PRIORITY,
     realtime_parameters,
 )
@@ -167,6 +168,7 @@ def node_args(
         defaults["output"] = str(record)
     if realtime and node in (PLANT, TRACKING, BALANCING):  # the loop's nodes (a file may differ)
         defaults.update(realtime_parameters(rt_priority))
+        defaults["stream_depth"] = REALTIME_STREAM_DEPTH  # (the plant's own real-time default)
     for name, value in defaults.items():
         args += ["-p", f"{name}:={yaml_scalar(value)}"]
     for path in params_files:

@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 
 from mm_control.runs.scenario_file import ScenarioSpec
+from mm_msgs_py import qos
 
 STARTUP_TIMEOUT = 30.0  # s for the plant's first sample to arrive
 REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
@@ -33,6 +34,8 @@ REALTIME_MAX_FEEDBACK_AGE = 0.02  # s
 REALTIME_THREAD_PRIORITY = 50
 REALTIME_PRIORITY_THREADS = "layered"  # docs/benchmarks.md#real-time
 REALTIME_LOCK_MEMORY = True
+# the loop's per-sample publishers' history in real time (mm_msgs_py.qos: what a heartbeat costs)
+REALTIME_STREAM_DEPTH = qos.REALTIME_STREAM_DEPTH
 
 
 def realtime_parameters(priority: int) -> dict[str, object]:
@@ -135,7 +138,10 @@ def run_realtime(spec: ScenarioSpec, out_dir: Path, record: bool = True) -> Path
     procs.append(_spawn("mm_control.nodes.planner_node", _ros_args({}), out_dir))
     for module in ("mm_control.nodes.tracking_node", "mm_control.nodes.balancing_node"):
         # (a backlog after a stall is not answered: see ControllerNode._stale)
-        args = _ros_args({"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE}, spec.controller_config)
+        args = _ros_args(
+            {"max_feedback_age": REALTIME_MAX_FEEDBACK_AGE, "stream_depth": REALTIME_STREAM_DEPTH},
+            spec.controller_config,
+        )
         procs.append(_spawn(module, args, out_dir))
     # A parameter file, not -p: a value such as the faults list may span lines, and rcl's
     # command-line parser refuses that.

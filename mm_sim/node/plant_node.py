@@ -52,7 +52,13 @@ from mm_msgs_py.node_runtime import (
     without_timer_info,
 )
 from mm_msgs_py.parameters import declare, finish_parameters
-from mm_msgs_py.qos import publisher_qos_for, qos_for
+from mm_msgs_py.qos import (
+    REALTIME_STREAM_DEPTH,
+    STREAM_DEPTH,
+    declare_stream_depth,
+    publisher_qos_for,
+    qos_for,
+)
 from mm_msgs_py.realtime_settings import declare_realtime
 from mm_msgs_py.validation import ParameterError, check_value, spec_of
 from mm_sim.model.faults import FaultEvent, FaultInjector, fault_from_mapping, parse_faults
@@ -118,8 +124,13 @@ class PlantNode(Node):
         values.update({name: self.get_parameter(name).value for name in PHYSICS})
         self.params, initial = plant_config(values)
         declare_realtime(self)  # thread_priority, cpu_affinity, ...: applied by run_nodes
+        realtime = values["mode"] == "realtime"
+        depth = declare_stream_depth(self, REALTIME_STREAM_DEPTH if realtime else STREAM_DEPTH)
         finish_parameters(self)  # ranges and read-only for `ros2 param describe`; typos warned
         self.mode: str = values["mode"]
+        # real time publishes a sample's feedback before its ground truth and diagnostics (a
+        # diagnostics message costs ~0.5 ms: the answers would miss the next tick)
+        self._feedback_first = realtime
         self.duration: float = float(values["duration"])
         self._startup_timeout = float(values["startup_timeout"])
         self._min_subscribers = int(values["min_feedback_subscribers"])
@@ -147,10 +158,13 @@ class PlantNode(Node):
 
         # (per-sample topics: between the nodes of one process over the intra-process bus)
         self._feedback_pub = sample_publisher(
-            self, JointState, topics.MOTOR_FEEDBACK, publisher_qos_for(topics.MOTOR_FEEDBACK)
+            self,
+            JointState,
+            topics.MOTOR_FEEDBACK,
+            publisher_qos_for(topics.MOTOR_FEEDBACK, depth),
         )
         self._truth_pub = sample_publisher(
-            self, JointState, topics.GROUND_TRUTH, publisher_qos_for(topics.GROUND_TRUTH)
+            self, JointState, topics.GROUND_TRUTH, publisher_qos_for(topics.GROUND_TRUTH, depth)
         )
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS)
@@ -160,7 +174,7 @@ class PlantNode(Node):
         )
         serve_trigger(self, "~/reset_amplifier", self.reset_amplifiers)
         self._clock_pub = (
-            sample_publisher(self, Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK))
+            sample_publisher(self, Clock, topics.CLOCK, publisher_qos_for(topics.CLOCK, depth))
             if self.mode == "lockstep"
             else None
         )
@@ -434,9 +448,27 @@ class PlantNode(Node):
             self._clock_pub.publish(clock_cdr(stamp))
         sample = self.faults.deliver(self.plant.feedback)
         events = self.faults.drain_events() if self.faults.events else None
-        # Counted before each publish: on an intra-process bus a publish outside a drain runs
-        # the next samples inside it (their diagnostics then saw this sample uncounted: a
-        # bag differing between runs of a lockstep graph)
+        if self._feedback_first:  # (real time: the controllers' input goes out first)
+            sent = self._send_feedback(sample, offset)
+            self._publish_the_rest(stamp, events, offset)
+            return sent
+        # Lockstep counts before each publish: on an intra-process bus a publish outside a
+        # drain runs the next samples inside it (their diagnostics then saw this sample
+        # uncounted: a bag differing between runs of a lockstep graph), so the feedback,
+        # which the next sample waits for, goes last
+        self._publish_the_rest(stamp, events, offset)
+        return self._send_feedback(sample, offset)
+
+    def _send_feedback(self, sample: Any, offset: int) -> bool:
+        if sample is None:
+            return False
+        self._feedback_cdr = sample.to_cdr(offset + sample.stamp_ns)
+        self.feedback_published += 1
+        self._feedback_pub.publish(self._feedback_cdr)
+        return True
+
+    def _publish_the_rest(self, stamp: int, events: Any, offset: int) -> None:
+        """Ground truth, fault events and diagnostics of the present sample."""
         if self.plant.step_index % self._truth_every == 0:
             self.truth_published += 1
             self._truth_pub.publish(self.plant.ground_truth.to_cdr(stamp))
@@ -446,12 +478,6 @@ class PlantNode(Node):
             self._follow_payload_drops(events)
         if self.plant.step_index % self._diag_every == 0:
             self._publish_diagnostics(stamp)
-        if sample is None:
-            return False
-        self._feedback_cdr = sample.to_cdr(offset + sample.stamp_ns)
-        self.feedback_published += 1
-        self._feedback_pub.publish(self._feedback_cdr)
-        return True
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         timing = timing_status(
