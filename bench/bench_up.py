@@ -42,7 +42,7 @@ ONE_BY_ONE_RT = {
     "thread_priority": 50,
     "priority_threads": "layered",
     "lock_memory": True,
-    "stream_depth": 10,
+    "stream_depth": 100,
 }
 NODES = ("mm_plant", "mm_planner", "mm_tracking_controller", "mm_balancing_controller")
 

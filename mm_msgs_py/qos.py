@@ -19,7 +19,7 @@ topic but ``trajectory`` and ``goal_status``, where a subscriber needs transient
 latched message.
 Real-time mode uses the same profiles: every topic stays reliable so a plain default-QoS
 (reliable, keep last 10) publisher or subscriber always matches; keep-last bounds the latency.
-The per-sample publishers keep ``stream_depth`` samples (a node parameter: 1000, or 10 on the
+The per-sample publishers keep ``stream_depth`` samples (a node parameter: 1000, or 100 on the
 loop's nodes in real time; ``publisher_qos_for``).
 """
 
@@ -80,10 +80,12 @@ TOPIC_QOS: dict[str, QoSProfile] = {
 # heartbeat of a reliable writer (once a second here) each reader's middleware receive thread
 # works through the writer's history, ~5 us a sample: 4.9 ms for 1000 (traced with ftrace),
 # a controller's answer late for ~5 periods a second per writer it reads (docs/benchmarks.md
-# #real-time). Readers keep STREAM_QOS (100): a starved controller should not work through
-# seconds of stale samples. Depth does not take part in QoS matching.
+# #real-time). 100 (0.1 s at 1 kHz) keeps that under a period and still gave a real-time
+# recorder every sample; 10 lost it 5 % of them. Readers keep STREAM_QOS (100): a starved
+# controller should not work through seconds of stale samples. Depth does not take part in QoS
+# matching.
 STREAM_DEPTH = 1000
-REALTIME_STREAM_DEPTH = 10
+REALTIME_STREAM_DEPTH = 100
 STREAM_DEPTH_RANGE = (1, 100_000)
 STREAM_PUBLISHER_QOS = _reliable(STREAM_DEPTH)
 PER_SAMPLE_TOPICS = {
@@ -111,7 +113,7 @@ def publisher_qos_for(topic: str, depth: int = STREAM_DEPTH) -> QoSProfile:
 
 STREAM_DEPTH_DOC = (
     "history depth of this node's per-sample publishers (samples a reader in another process "
-    "may fall behind before it loses some); real time: 10, as mm_arm up --realtime sets it "
+    "may fall behind before it loses some); real time: 100, as mm_arm up --realtime sets it "
     "(a reliable writer's heartbeat costs each reader ~5 us a sample of its history)"
 )
 

@@ -106,7 +106,7 @@ def test_in_real_time_the_loops_publishers_keep_a_shallow_history_and_in_lockste
     ros, namespace
 ):
     """The per-sample publishers' depth (``stream_depth``): the plant's by its mode, the
-    controllers' 1000 unless set (``mm_arm up --realtime`` sets 10); a bad one is refused."""
+    controllers' 1000 unless set (``mm_arm up --realtime`` sets 100); a bad one is refused."""
     from rclpy.parameter import Parameter
 
     from mm_control.nodes.tracking_node import TrackingNode
@@ -122,16 +122,17 @@ def test_in_real_time_the_loops_publishers_keep_a_shallow_history_and_in_lockste
         PlantNode(namespace=namespace + "_ls"),
         TrackingNode(namespace=namespace),
         TrackingNode(
-            namespace=namespace + "_rt", parameter_overrides=[Parameter("stream_depth", value=10)]
+            namespace=namespace + "_rt",
+            parameter_overrides=[Parameter("stream_depth", value=REALTIME_STREAM_DEPTH)],
         ),
     ]
     try:
         rt_plant, ls_plant, tracking, rt_tracking = (depths(n) for n in nodes)
-        assert rt_plant["feedback"] == rt_plant["ground_truth"] == REALTIME_STREAM_DEPTH == 10
+        assert rt_plant["feedback"] == rt_plant["ground_truth"] == REALTIME_STREAM_DEPTH == 100
         assert ls_plant["feedback"] == ls_plant["ground_truth"] == ls_plant["clock"] == 1000
         assert tracking["voltage_command"] == tracking["mass_estimate"] == STREAM_DEPTH
         assert tracking["state"] == STREAM_DEPTH
-        assert rt_tracking["voltage_command"] == rt_tracking["state"] == 10
+        assert rt_tracking["voltage_command"] == rt_tracking["state"] == REALTIME_STREAM_DEPTH
         assert rt_plant["diagnostics"] == ls_plant["diagnostics"] == 10  # (not a stream)
     finally:
         for node in nodes:
@@ -139,7 +140,7 @@ def test_in_real_time_the_loops_publishers_keep_a_shallow_history_and_in_lockste
     with pytest.raises(ParameterError, match="stream_depth"):
         TrackingNode(namespace=namespace, parameter_overrides=[Parameter("stream_depth", value=0)])
     for node in (bringup.TRACKING, bringup.BALANCING, bringup.PLANT):
-        assert "stream_depth:=10" in bringup.node_args(node, realtime=True), node
+        assert "stream_depth:=100" in bringup.node_args(node, realtime=True), node
         assert "stream_depth" not in " ".join(bringup.node_args(node, realtime=False)), node
 
 
