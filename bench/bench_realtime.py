@@ -32,8 +32,9 @@ recorder last) and prints, from the bag and /proc:
   periods in between;
 * watchdog trips (the plant's last timing status), supervisor trips (``~/safety``), and the
   max tracking error of each move (``mm_control.analysis.analyze``);
-* PASS / MISS against the targets: >= 99.9 % periods answered, no watchdog trip, no
-  supervisor trip, every move within 0.5 deg.
+* PASS / MISS against the targets: >= 99.9 % periods with a fresh command by the plant's own
+  count (and, as a second reading, answered by the bag's reception times), no watchdog trip,
+  no supervisor trip, every move within 0.5 deg.
 
 * the plant's own per-window timing from ``plant/diagnostics`` (``timing_window``: the fresh
   command fraction per motor over every integrated period, and after the first second; the
@@ -448,6 +449,17 @@ def timing_windows(node: Any) -> list[dict[str, Any]]:
     return windows
 
 
+def fresh_share(windows: list[dict[str, Any]], motor: str) -> float:
+    """The share of every integrated period of the run whose ``motor`` command was fresh (the
+    plant's own count, its windows weighted by their periods); NaN without windows."""
+    rows = [w for w in windows if w.get("window_ticks", 0) > 0]
+    total = sum(w["window_integrated_periods"] for w in rows)
+    if not total:
+        return math.nan
+    fresh = sum(w[f"window_fresh_{motor}_fraction"] * w["window_integrated_periods"] for w in rows)
+    return fresh / total
+
+
 def window_summary(windows: list[dict[str, Any]]) -> list[str]:
     """Lines of the plant's own per-window timing (``mm_sim.node.timing_window``) over the run."""
     rows = [w for w in windows if w.get("window_ticks", 0) > 0]
@@ -677,11 +689,20 @@ def main() -> int:
         print(f"  ! {line}")
     watchdog = int(timing.get("watchdog_trips", 1) or 0)
     moves = res["moves"]
+    fresh = [fresh_share(drove["windows"], motor) for motor in ("micro", "macro")]
+    print(
+        verdict(
+            min(fresh) >= TARGET_ANSWERED,
+            ">= 99.9 % fresh (plant's count)",
+            " / ".join(f"{100 * f:.3f} %" for f in fresh) + " (micro / macro)",
+        )
+    )
     print(
         verdict(
             res["answered"] >= TARGET_ANSWERED,
-            ">= 99.9 % periods answered (k-1)",
-            f"{100 * res['answered']:.3f} %",
+            ">= 99.9 % answered (bag's times)",
+            f"{100 * res['answered']:.3f} % (the recorder's reception times: a lagging "
+            "recorder reads low)",
         )
     )
     print(verdict(watchdog == 0, "no watchdog trip", str(watchdog)))
