@@ -401,8 +401,9 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
     nodes = [plant, TrackingNode(namespace=namespace), BalancingNode(namespace=namespace)]
     watcher = Node("latency_watcher", namespace=namespace)
     # The publishing tick of a feedback message is told by the DDS source timestamps, not by
-    # arrival order (a busy executor may take the next tick's ground truth first): the plant
-    # publishes each tick's ground truth just before its feedback, from one thread.
+    # arrival order (a busy executor may take the next tick's ground truth first): in real
+    # time the plant publishes each tick's feedback just before its ground truth, from one
+    # thread.
     truths: list[tuple[int, int]] = []  # (source timestamp, stamp)
     feedbacks: list[tuple[int, int]] = []
 
@@ -436,8 +437,8 @@ def test_feedback_latency_in_real_time_delivers_samples_n_periods_late(namespace
         truth_sources = [source for source, _ in truths]
         lags, sent = [], []
         for source, stamp in feedbacks:
-            tick = bisect.bisect_right(truth_sources, source) - 1  # the tick that sent it
-            if tick >= 0:
+            tick = bisect.bisect_left(truth_sources, source)  # the tick that sent it
+            if tick < len(truths):
                 lags.append(truths[tick][1] - stamp)
                 sent.append(truths[tick][1])
         late = [i for i, lag in enumerate(lags) if lag != 0]

@@ -26,7 +26,8 @@ It never slows the loop: on an intra-process bus the ground truth and the state 
 it is an instant's; only those are decoded and drawn, the static markers' bytes written once
 (measured: bench/bench_viz.py). An instant is published with the next sample, when the
 tracking controller has answered it: its state (reference, for the error in the text, and
-m_hat) is then the one of the instant's stamp.
+m_hat) is then the one of the instant's stamp (in real time, where the plant sends a sample's
+feedback before its ground truth, it can be the next sample's: 1 ms later).
 
 The arm it draws: ``params`` given to the constructor (what ``mm_arm run`` passes: the
 scenario's plant), else the report's; when the plant's physics report on
