@@ -13,7 +13,8 @@ them (SIGINT to each ``mm_arm up``). ``--hog``: a busy-looping Python process be
 "with a CPU hog" target). ``--one-by-one``: each graph's four nodes started as a user does
 with ``ros2 run``, one console script each (``mm_plant``, ``mm_planner``, both controllers),
 the shipped parameter files and a params file ``rt.yaml`` that sets the real-time parameters
-(``ONE_BY_ONE_RT``) on every node, the plant ``-p mode:=realtime``. The 1-minute load average
+(``ONE_BY_ONE_RT``) on every node, the plant last with ``-p mode:=realtime -p
+wait_for_peers:=true`` (as docs/ros_usage.md starts them). The 1-minute load average
 is printed before and after; every plant's windows are written to ``OUT/<ns>_windows.json``.
 """
 
@@ -44,7 +45,8 @@ ONE_BY_ONE_RT = {
     "lock_memory": True,
     "stream_depth": 100,
 }
-NODES = ("mm_plant", "mm_planner", "mm_tracking_controller", "mm_balancing_controller")
+# the order of docs/ros_usage.md: the plant last
+NODES = ("mm_planner", "mm_tracking_controller", "mm_balancing_controller", "mm_plant")
 
 
 def start_one_by_one(ns: str, params: Path, out: Path) -> list[tuple[str, subprocess.Popen, Path]]:
@@ -66,8 +68,9 @@ def start_one_by_one(ns: str, params: Path, out: Path) -> list[tuple[str, subpro
         if node in shipped:
             command += ["--params-file", str(config_dir() / shipped[node])]
         command += ["--params-file", str(rt), "--params-file", str(params)]
-        if node == "mm_plant":
-            command += ["-p", "mode:=realtime", "-p", "min_feedback_subscribers:=3"]
+        if node == "mm_plant":  # (sample 0 held until the three are there, as mm_arm up does)
+            command += ["-p", "mode:=realtime", "-p", "wait_for_peers:=true"]
+            command += ["-p", "min_feedback_subscribers:=3"]
         log = out / ns / f"{node}.log"
         with open(log, "w") as f:
             proc = subprocess.Popen(command, stdout=f, stderr=subprocess.STDOUT)
