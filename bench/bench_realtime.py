@@ -476,12 +476,8 @@ def window_summary(windows: list[dict[str, Any]]) -> list[str]:
     later = rows[10:]  # (after the first second: the start-up's first samples left out)
     for motor in ("micro", "macro"):
         fresh = [w[f"window_fresh_{motor}_fraction"] for w in rows]
-        weighted = sum(
-            f * w["window_integrated_periods"] for f, w in zip(fresh, rows, strict=True)
-        ) / max(integrated, 1)
-        steady = sum(
-            w[f"window_fresh_{motor}_fraction"] * w["window_integrated_periods"] for w in later
-        ) / max(sum(w["window_integrated_periods"] for w in later), 1)
+        weighted = fresh_share(rows, motor)
+        steady = fresh_share(later, motor) if later else 0.0
         p50 = [w[f"window_{motor}_latency_p50_periods"] for w in rows]
         p99 = [w[f"window_{motor}_latency_p99_periods"] for w in rows]
         top = [w[f"window_{motor}_latency_max_periods"] for w in rows]

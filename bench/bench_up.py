@@ -12,10 +12,11 @@ command latency, integrated against published periods) and its watchdog trips, t
 them (SIGINT to each ``mm_arm up``). ``--hog``: a busy-looping Python process beside them (the
 "with a CPU hog" target). ``--one-by-one``: each graph's four nodes started as a user does
 with ``ros2 run``, one console script each (``mm_plant``, ``mm_planner``, both controllers),
-the shipped parameter files and a params file ``rt.yaml`` that sets the real-time parameters
-(``ONE_BY_ONE_RT``) on every node, the plant last with ``-p mode:=realtime -p
-wait_for_peers:=true`` (as docs/ros_usage.md starts them). The 1-minute load average
-is printed before and after; every plant's windows are written to ``OUT/<ns>_windows.json``.
+the shipped parameter files and a params file ``rt.yaml`` that sets ``mm_arm up --realtime``'s
+real-time parameters (``one_by_one_rt``) on every node, the plant last with
+``-p mode:=realtime -p wait_for_peers:=true`` (as docs/ros_usage.md starts them). The
+1-minute load average is printed before and after; every plant's windows are written to
+``OUT/<ns>_windows.json``.
 """
 
 from __future__ import annotations
@@ -39,34 +40,38 @@ from bench_realtime import timing_windows, window_summary
 
 STARTUP = 120.0  # s for every graph to say it runs
 # --one-by-one: what a user's params file sets on every node (docs/ros_usage.md)
-ONE_BY_ONE_RT = {
-    "thread_priority": 50,
-    "priority_threads": "layered",
-    "lock_memory": True,
-    "stream_depth": 100,
-}
 # the order of docs/ros_usage.md: the plant last
 NODES = ("mm_planner", "mm_tracking_controller", "mm_balancing_controller", "mm_plant")
 
 
+def one_by_one_rt() -> dict[str, object]:
+    """What a user's params file sets on every node: ``mm_arm up --realtime``'s settings."""
+    from mm_control.runs.realtime import (
+        REALTIME_STREAM_DEPTH,
+        REALTIME_THREAD_PRIORITY,
+        realtime_parameters,
+    )
+
+    return {**realtime_parameters(REALTIME_THREAD_PRIORITY), "stream_depth": REALTIME_STREAM_DEPTH}
+
+
 def start_one_by_one(ns: str, params: Path, out: Path) -> list[tuple[str, subprocess.Popen, Path]]:
     """The four nodes of one graph as four console-script processes (as ``ros2 run``)."""
+    from mm_control.runs import bringup
     from mm_control.runs.scenario_file import config_dir
 
     rt = out / "rt.yaml"
     rt.write_text(
         "/**:\n  ros__parameters:\n"
-        + "".join(f"    {k}: {str(v).lower()}\n" for k, v in ONE_BY_ONE_RT.items())
+        + "".join(f"    {k}: {bringup.yaml_scalar(v)}\n" for k, v in one_by_one_rt().items())
     )
-    shipped = {"mm_plant": "plant.yaml", "mm_tracking_controller": "controllers.yaml"}
-    shipped["mm_balancing_controller"] = "controllers.yaml"
     (out / ns).mkdir(parents=True, exist_ok=True)
     procs = []
     bin_dir = Path(sys.executable).parent
     for node in NODES:
         command = [str(bin_dir / node), "--ros-args", "-r", f"__ns:=/{ns}"]
-        if node in shipped:
-            command += ["--params-file", str(config_dir() / shipped[node])]
+        if node in bringup.SHIPPED:
+            command += ["--params-file", str(config_dir() / bringup.SHIPPED[node])]
         command += ["--params-file", str(rt), "--params-file", str(params)]
         if node == "mm_plant":  # (sample 0 held until the three are there, as mm_arm up does)
             command += ["-p", "mode:=realtime", "-p", "wait_for_peers:=true"]

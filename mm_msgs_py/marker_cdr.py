@@ -92,8 +92,7 @@ def _tail(offset: int) -> bytes:
     return bytes(out[4 + offset :])
 
 
-_MIDDLE = _middle()
-MIDDLE = _MIDDLE  # (a marker's bytes from its colors to its text: the same for every marker)
+MIDDLE = _middle()  # (a marker's bytes from its colors to its text: the same for every marker)
 _TAILS = tuple(_tail(k) for k in range(4))
 
 # A run of markers' signature: (ns, id, type, points, text bytes) each; with the CDR offset
@@ -157,7 +156,7 @@ def _new_layout(start: int, frame_id: str, signature: Signature) -> Layout:
         if n_points:
             align(8)
             put(f"{3 * n_points}d", 24 * n_points)
-        put(f"{len(_MIDDLE)}s", len(_MIDDLE))  # (after a u32 or doubles: 4-aligned)
+        put(f"{len(MIDDLE)}s", len(MIDDLE))  # (after a u32 or doubles: 4-aligned)
         put("I", 4)  # text: length with its NUL
         put(f"{n_text + 1}s", n_text + 1)  # (struct pads it with the NUL)
         tail = _TAILS[at % 4]
@@ -194,7 +193,7 @@ def _put_markers(
         put((0, 0, 0, len(points)))  # lifetime, frame_locked; the points' count
         for point in points:
             put(point)
-        put((_MIDDLE, len(text) + 1, text, tail))
+        put((MIDDLE, len(text) + 1, text, tail))
     out += layout.packer.pack(*values)
     return [start + 4 + at for at in layout.stamps]
 
